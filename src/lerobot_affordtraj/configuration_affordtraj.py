@@ -1,0 +1,304 @@
+"""Configuration of the `affordtraj` policy (AffordTrajDP and its baselines as one policy)."""
+
+from dataclasses import dataclass, field
+
+from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs.types import PolicyFeature
+from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
+
+from .constants import (
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_CENTER,
+    OBS_OBJECT_POSE_TRAJECTORY,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+    POINT_DIM,
+    POLICY_TYPE,
+    POSE_DIM,
+)
+
+#: Architecture presets. A preset only fills fields left at ``None``; explicit values always win.
+#: "paper" is the seed's "Implementation details"; "small" is sized for CPU training.
+PRESETS: dict[str, dict] = {
+    "paper": {"down_dims": (512, 1024, 2048), "diffusion_step_embed_dim": 128},
+    "small": {"down_dims": (64, 128, 256), "diffusion_step_embed_dim": 64},
+}
+
+
+@dataclass(frozen=True)
+class ConditioningSpec:
+    """What one conditioning mode feeds the action U-Net besides the point cloud and the state.
+
+    Attributes:
+        static_key: (3,) point encoded by the static-affordance MLP, or None.
+        trajectory_key: (H, D) sequence encoded by the trajectory Transformer, or None.
+        trajectory_dim: D, the last dimension of `trajectory_key` (3 for points, 7 for poses).
+    """
+
+    static_key: str | None
+    trajectory_key: str | None
+    trajectory_dim: int = 0
+
+
+#: The paper's baselines and ablations as configurations of one policy.
+CONDITIONING_MODES: dict[str, ConditioningSpec] = {
+    # DP3: point cloud + state only.
+    "dp3": ConditioningSpec(None, None),
+    # +Center: the object centre point through the static-affordance MLP.
+    "center": ConditioningSpec(OBS_OBJECT_CENTER, None),
+    # +Contact (AffordDP's static contact, no trajectory): the semantic contact point.
+    "contact": ConditioningSpec(OBS_CONTACT_POINT, None),
+    # +Traj (SPOT-style): future object poses through the trajectory Transformer, no contact semantics.
+    "traj": ConditioningSpec(None, OBS_OBJECT_POSE_TRAJECTORY, POSE_DIM),
+    # AffordTrajDP: anchor contact point c and the propagated affordance trajectory tau.
+    "full": ConditioningSpec(OBS_CONTACT_POINT, OBS_AFFORDANCE_TRAJECTORY, 3),
+}
+
+
+@PreTrainedConfig.register_subclass(POLICY_TYPE)
+@dataclass
+class AffordTrajConfig(PreTrainedConfig):
+    """Configuration class for AffordTrajPolicy.
+
+    Defaults follow the AffordTrajDP paper's implementation details (action U-Net [512, 1024, 2048],
+    128-dim step embedding, 2 observation steps, horizon 16, 8 executed actions, 100 training steps
+    of a squared-cosine schedule, 10 DDIM steps). `--policy.preset=small` selects a CPU-sized U-Net.
+
+    Inputs (dataset features; keys in `lerobot_affordtraj.constants`):
+        - "observation.pointcloud" (N, 6) [x y z r g b] is required.
+        - "observation.state" (S,) is required.
+        - Depending on `conditioning`: "observation.contact_point" (3,), "observation.object_center"
+          (3,), "observation.affordance_trajectory" (H, 3), "observation.object_pose_trajectory" (H, 7).
+        Other `observation.*` features of the dataset are ignored by the model.
+    Output: "action" (A,).
+
+    Args:
+        n_obs_steps: Number of environment steps worth of observations passed to the policy (the
+            current step and the ones before it).
+        horizon: Number of actions predicted by one diffusion sample (must be a multiple of
+            2 ** len(down_dims)).
+        n_action_steps: Number of predicted actions executed before the policy predicts again.
+        normalization_mapping: Maps a FeatureType name to a NormalizationMode. Only `observation.state`
+            and `action` go through LeRobot's normalizer with it; the point cloud and every
+            geometric key are normalized together by the `affordtraj_geometry_normalizer` step (see
+            `processor_affordtraj.py`), so contact points stay consistent with the cloud.
+        drop_n_last_frames: Frames at the end of each episode not used as training start frames
+            (horizon - n_action_steps - n_obs_steps + 1, as in LeRobot's diffusion policy).
+        preset: Architecture preset, "paper" or "small"; fills `down_dims` and
+            `diffusion_step_embed_dim` where they are None.
+        conditioning: What conditions the action model besides point cloud and state: "dp3" (none),
+            "center" (object centre point), "contact" (semantic contact point), "traj" (future
+            object poses, SPOT-style), "full" (contact point + affordance trajectory, AffordTrajDP).
+        num_points: Number of points N per cloud. None: taken from the dataset feature; if set, the
+            dataset must match it.
+        affordance_horizon: H, the number of future steps in the trajectory features (paper: 4).
+        pointcloud_use_rgb: Feed [x y z r g b] to the point encoder instead of xyz only (DP3 default:
+            xyz only).
+        pointcloud_encoder_dims: Widths of the per-point MLP (each Linear + LayerNorm + ReLU).
+        pointcloud_feature_dim: Output width of the point encoder (Linear + LayerNorm after max-pool).
+        state_mlp_dims: Widths of the state MLP; the last one is its output width.
+        static_affordance_hidden_dim: Hidden width of the 2-layer static-affordance MLP.
+        static_affordance_feature_dim: Output width of the static-affordance MLP.
+        trajectory_d_model: Width of the trajectory Transformer (and of its [CLS] output feature).
+        trajectory_num_layers: Number of pre-norm Transformer encoder layers.
+        trajectory_num_heads: Number of attention heads.
+        trajectory_ff_dim: Feed-forward width of each Transformer layer.
+        trajectory_dropout: Dropout inside the Transformer.
+        down_dims: Channel widths of the action U-Net stages (None: from `preset`).
+        kernel_size: Convolution kernel size of the U-Net.
+        n_groups: GroupNorm groups in the U-Net blocks.
+        diffusion_step_embed_dim: Width of the diffusion-step embedding (None: from `preset`).
+        use_film_scale_modulation: FiLM with scale and bias (True) or bias only (False), applied in
+            every down, mid and up block.
+        num_train_timesteps: Number of diffusion steps of the training schedule.
+        beta_schedule: diffusers beta schedule name ("squaredcos_cap_v2" = squared cosine).
+        beta_start: First beta (used by linear schedules; kept for the record with squared cosine).
+        beta_end: Last beta (likewise).
+        prediction_type: "epsilon" (predict the noise, the paper's equations; default) or "sample"
+            (predict the clean action sequence, as DP3 does).
+        clip_sample: Clip the predicted clean sample to [-clip_sample_range, clip_sample_range] at each
+            DDIM step (actions are MIN_MAX-normalized to [-1, 1]).
+        clip_sample_range: See `clip_sample`.
+        num_inference_steps: DDIM steps at inference.
+        do_mask_loss_for_padding: Exclude actions padded past the episode end from the loss.
+        optimizer_lr: AdamW learning rate.
+        optimizer_betas: AdamW betas.
+        optimizer_eps: AdamW epsilon.
+        optimizer_weight_decay: AdamW weight decay.
+        scheduler_name: diffusers learning-rate schedule name.
+        scheduler_warmup_steps: Learning-rate warm-up steps.
+    """
+
+    # Inputs / output structure.
+    n_obs_steps: int = 2
+    horizon: int = 16
+    n_action_steps: int = 8
+
+    normalization_mapping: dict[str, NormalizationMode] = field(
+        default_factory=lambda: {
+            "VISUAL": NormalizationMode.MEAN_STD,
+            "STATE": NormalizationMode.MIN_MAX,
+            "ACTION": NormalizationMode.MIN_MAX,
+        }
+    )
+    drop_n_last_frames: int = 7
+
+    # The plugin must not push unless asked (LeRobot's base default is True).
+    push_to_hub: bool = False
+
+    # Preset and conditioning.
+    preset: str = "paper"
+    conditioning: str = "full"
+
+    # Observation encoders.
+    num_points: int | None = None
+    affordance_horizon: int = 4
+    pointcloud_use_rgb: bool = False
+    pointcloud_encoder_dims: tuple[int, ...] = (64, 128, 256)
+    pointcloud_feature_dim: int = 64
+    state_mlp_dims: tuple[int, ...] = (64, 64)
+    static_affordance_hidden_dim: int = 256
+    static_affordance_feature_dim: int = 64
+    trajectory_d_model: int = 64
+    trajectory_num_layers: int = 2
+    trajectory_num_heads: int = 2
+    trajectory_ff_dim: int = 256
+    trajectory_dropout: float = 0.1
+
+    # Action U-Net.
+    down_dims: tuple[int, ...] | None = None
+    kernel_size: int = 5
+    n_groups: int = 8
+    diffusion_step_embed_dim: int | None = None
+    use_film_scale_modulation: bool = True
+
+    # Noise schedule.
+    num_train_timesteps: int = 100
+    beta_schedule: str = "squaredcos_cap_v2"
+    beta_start: float = 0.0001
+    beta_end: float = 0.02
+    prediction_type: str = "epsilon"
+    clip_sample: bool = True
+    clip_sample_range: float = 1.0
+    num_inference_steps: int = 10
+
+    # Loss.
+    do_mask_loss_for_padding: bool = False
+
+    # Training presets.
+    optimizer_lr: float = 1e-4
+    optimizer_betas: tuple[float, float] = (0.95, 0.999)
+    optimizer_eps: float = 1e-8
+    optimizer_weight_decay: float = 1e-6
+    scheduler_name: str = "cosine"
+    scheduler_warmup_steps: int = 500
+
+    def __post_init__(self):
+        super().__post_init__()
+        if self.preset not in PRESETS:
+            raise ValueError(f"`preset` must be one of {sorted(PRESETS)}, got {self.preset!r}.")
+        for name, value in PRESETS[self.preset].items():
+            if getattr(self, name) is None:
+                setattr(self, name, value)
+        self.down_dims = tuple(self.down_dims)
+        if self.conditioning not in CONDITIONING_MODES:
+            raise ValueError(
+                f"`conditioning` must be one of {sorted(CONDITIONING_MODES)}, got {self.conditioning!r}."
+            )
+        if self.prediction_type not in ("epsilon", "sample"):
+            raise ValueError(f"`prediction_type` must be 'epsilon' or 'sample', got {self.prediction_type!r}.")
+        if self.horizon % (2 ** len(self.down_dims)) != 0:
+            raise ValueError(
+                f"`horizon` ({self.horizon}) must be a multiple of 2 ** len(down_dims) "
+                f"(= {2 ** len(self.down_dims)}, down_dims={self.down_dims})."
+            )
+        if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
+            raise ValueError(
+                f"`n_action_steps` ({self.n_action_steps}) must be in [1, horizon - n_obs_steps + 1] "
+                f"= [1, {self.horizon - self.n_obs_steps + 1}]."
+            )
+        if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
+            raise ValueError(
+                f"`num_inference_steps` ({self.num_inference_steps}) must be in [1, num_train_timesteps]."
+            )
+        if self.trajectory_d_model % self.trajectory_num_heads != 0:
+            raise ValueError("`trajectory_d_model` must be divisible by `trajectory_num_heads`.")
+
+    @property
+    def conditioning_spec(self) -> ConditioningSpec:
+        return CONDITIONING_MODES[self.conditioning]
+
+    @property
+    def pointcloud_feature(self) -> PolicyFeature | None:
+        return (self.input_features or {}).get(OBS_POINTCLOUD)
+
+    def required_inputs(self) -> dict[str, tuple[int, ...]]:
+        """Input keys the model reads, with the shape each must have (None entries: any size)."""
+        spec = self.conditioning_spec
+        required: dict[str, tuple] = {OBS_POINTCLOUD: (self.num_points, POINT_DIM), OBS_STATE: (None,)}
+        if spec.static_key is not None:
+            required[spec.static_key] = (3,)
+        if spec.trajectory_key is not None:
+            required[spec.trajectory_key] = (self.affordance_horizon, spec.trajectory_dim)
+        return required
+
+    def get_optimizer_preset(self) -> AdamConfig:
+        return AdamConfig(
+            lr=self.optimizer_lr,
+            betas=self.optimizer_betas,
+            eps=self.optimizer_eps,
+            weight_decay=self.optimizer_weight_decay,
+        )
+
+    def get_scheduler_preset(self) -> DiffuserSchedulerConfig:
+        return DiffuserSchedulerConfig(name=self.scheduler_name, num_warmup_steps=self.scheduler_warmup_steps)
+
+    def validate_features(self) -> None:
+        """Check the dataset/env features against what `conditioning` needs; fill `num_points`."""
+        features = self.input_features or {}
+        pc = features.get(OBS_POINTCLOUD)
+        if pc is not None and len(pc.shape) == 2:
+            if self.num_points is None:
+                self.num_points = int(pc.shape[0])
+            elif pc.shape[0] != self.num_points:
+                raise ValueError(
+                    f"Input feature '{OBS_POINTCLOUD}' has {pc.shape[0]} points but "
+                    f"`policy.num_points` is {self.num_points}. Remove --policy.num_points to take the "
+                    "dataset's value, or regenerate the dataset with that many points."
+                )
+        for key, expected in self.required_inputs().items():
+            ft = features.get(key)
+            if ft is None:
+                raise ValueError(
+                    f"The `affordtraj` policy with conditioning={self.conditioning!r} needs the input "
+                    f"feature '{key}' (shape {_fmt_shape(expected)}), but the dataset/env provides only "
+                    f"{sorted(features)}. Add '{key}' to the dataset (see README, 'Dataset features'), or "
+                    f"choose a conditioning that does not use it (--policy.conditioning=dp3)."
+                )
+            if len(ft.shape) != len(expected) or any(
+                e is not None and s != e for s, e in zip(ft.shape, expected, strict=False)
+            ):
+                raise ValueError(
+                    f"Input feature '{key}' has shape {tuple(ft.shape)} but the `affordtraj` policy "
+                    f"(conditioning={self.conditioning!r}, affordance_horizon={self.affordance_horizon}) "
+                    f"expects {_fmt_shape(expected)}. Fix the dataset's feature or the policy config."
+                )
+        if self.action_feature is None:
+            raise ValueError("The `affordtraj` policy needs an output feature 'action' in the dataset.")
+
+    @property
+    def observation_delta_indices(self) -> list:
+        return list(range(1 - self.n_obs_steps, 1))
+
+    @property
+    def action_delta_indices(self) -> list:
+        return list(range(1 - self.n_obs_steps, 1 - self.n_obs_steps + self.horizon))
+
+    @property
+    def reward_delta_indices(self) -> None:
+        return None
+
+
+def _fmt_shape(shape: tuple) -> str:
+    return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"

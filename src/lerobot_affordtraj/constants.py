@@ -1,0 +1,40 @@
+"""Feature keys and conventions shared by every part of lerobot-affordtraj (defined once, here).
+
+Frames and conventions
+----------------------
+* All conditioning geometry (point cloud xyz, contact point, affordance trajectory, object poses) is
+  expressed in one frame: the frame the point cloud is in (the robot base / world frame in ManiSkill3,
+  the calibrated robot base frame on real arms).
+* Poses are 7-vectors ``[x, y, z, qw, qx, qy, qz]``: translation then a unit quaternion in **wxyz**
+  order (ManiSkill3's `raw_pose` convention). Quaternions are sign-canonical (qw >= 0).
+* Point clouds are ``(N, 6)`` float32 rows ``[x, y, z, r, g, b]`` with rgb in [0, 1].
+"""
+
+from lerobot.utils.constants import ACTION, OBS_STATE
+
+POLICY_TYPE = "affordtraj"
+
+#: (N, 6) fused, cropped, farthest-point-sampled point cloud, [x y z r g b].
+OBS_POINTCLOUD = "observation.pointcloud"
+#: (S,) proprioception (joint positions, TCP pose, ... task dependent).
+OBS_STATE = OBS_STATE
+#: (3,) static anchor contact point c on the target object, point-cloud frame (+Contact, full).
+OBS_CONTACT_POINT = "observation.contact_point"
+#: (3,) centre of the target object, point-cloud frame (+Center baseline).
+OBS_OBJECT_CENTER = "observation.object_center"
+#: (H, 3) dynamic affordance trajectory tau = [T_{t+k} c~], k = 1..H, point-cloud frame (full).
+OBS_AFFORDANCE_TRAJECTORY = "observation.affordance_trajectory"
+#: (H, 7) future object poses T_{t+k}, k = 1..H, point-cloud frame (+Traj / SPOT-style baseline).
+OBS_OBJECT_POSE_TRAJECTORY = "observation.object_pose_trajectory"
+#: (7,) current object pose, point-cloud frame.
+OBS_OBJECT_POSE = "observation.object_pose"
+
+ACTION = ACTION
+
+POSE_DIM = 7
+POINT_DIM = 6
+
+#: Keys whose last dimension is an xyz point in the point-cloud frame.
+POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY)
+#: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
+POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE)

@@ -1,0 +1,278 @@
+"""AffordTrajPolicy: a thin LeRobot `PreTrainedPolicy` (queues, chunking, checks) over `AffordTrajModel`.
+
+`AffordTrajModel` is a pure `nn.Module`: a DP3 point-cloud diffusion policy whose FiLM conditioning is
+[point feature, state feature, static affordance feature, trajectory feature] for each observation
+step, flattened over the `n_obs_steps` steps. Which affordance features exist is set by
+`config.conditioning` (dp3 / center / contact / traj / full).
+"""
+
+from collections import deque
+
+import torch
+from lerobot.policies.pretrained import PreTrainedPolicy
+from lerobot.policies.utils import populate_queues
+from torch import Tensor, nn
+
+from .configuration_affordtraj import AffordTrajConfig
+from .constants import ACTION, OBS_POINTCLOUD, OBS_STATE
+from .nn.encoders import AffordTrajPointCloudEncoder, AffordTrajTrajectoryEncoder, make_mlp
+from .nn.unet import UnetSpec, make_conditional_unet
+
+
+def make_noise_scheduler(config: AffordTrajConfig):
+    """diffusers' DDIM scheduler (training noise and inference sampling share one schedule)."""
+    from diffusers.schedulers.scheduling_ddim import DDIMScheduler
+
+    return DDIMScheduler(
+        num_train_timesteps=config.num_train_timesteps,
+        beta_start=config.beta_start,
+        beta_end=config.beta_end,
+        beta_schedule=config.beta_schedule,
+        clip_sample=config.clip_sample,
+        clip_sample_range=config.clip_sample_range,
+        prediction_type=config.prediction_type,
+    )
+
+
+class AffordTrajPolicy(PreTrainedPolicy):
+    """AffordTrajDP (and its baselines, by `config.conditioning`) as a LeRobot policy."""
+
+    config_class = AffordTrajConfig
+    name = "affordtraj"
+
+    def __init__(self, config: AffordTrajConfig, dataset_stats=None, **kwargs):
+        """
+        Args:
+            config: Policy configuration; its `input_features` must already be set (LeRobot's
+                `make_policy` does this from the dataset or env).
+            dataset_stats: Unused (normalization lives in the processors); accepted because LeRobot's
+                factory passes it.
+        """
+        super().__init__(config)
+        config.validate_features()
+        self.config = config
+        self.model = AffordTrajModel(config)
+        self.reset()
+
+    @property
+    def input_keys(self) -> tuple[str, ...]:
+        """The observation keys the model reads (and keeps a history of)."""
+        return tuple(self.config.required_inputs())
+
+    def get_optim_params(self) -> dict:
+        return self.model.parameters()
+
+    def reset(self):
+        """Clear the observation history and the queued actions (call at every episode start)."""
+        self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in self.input_keys}
+        self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
+
+    def _push_observation(self, batch: dict[str, Tensor]) -> None:
+        check_inputs(self.config, batch, time_dim=False)
+        populate_queues(self._queues, {key: batch[key] for key in self.input_keys})
+
+    def _predict_from_history(self, noise: Tensor | None) -> Tensor:
+        stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in self.input_keys}
+        return self.model.generate_actions(stacked, noise=noise)
+
+    @torch.no_grad()
+    def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """Add one observation to the history and predict the next `n_action_steps` actions.
+
+        Args:
+            batch: Normalized observation of one time step, each key (B, ...), e.g.
+                "observation.pointcloud" (B, N, 6), "observation.state" (B, S).
+            noise: Optional initial diffusion noise (B, horizon, A), for reproducible samples.
+        Returns:
+            (B, n_action_steps, A) normalized actions.
+        """
+        self.eval()
+        self._push_observation(batch)
+        return self._predict_from_history(noise)
+
+    @torch.no_grad()
+    def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """Return the next action (B, A), predicting a new chunk of `n_action_steps` when the queue is empty.
+
+        The model samples `horizon` actions from the last `n_obs_steps` observations and the first
+        `n_action_steps` of them (starting at the current step) are executed before it samples again.
+        """
+        self.eval()
+        self._push_observation(batch)
+        if len(self._queues[ACTION]) == 0:
+            actions = self._predict_from_history(noise)
+            self._queues[ACTION].extend(actions.transpose(0, 1))
+        return self._queues[ACTION].popleft()
+
+    def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
+        """Training loss on a batch with time dims: obs (B, n_obs_steps, ...), action (B, horizon, A)."""
+        check_inputs(self.config, batch, time_dim=True)
+        loss = self.model.compute_loss(batch)
+        return loss, {"loss": loss.item()}
+
+
+def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: bool) -> None:
+    """Raise a ValueError naming the key and the fix for a missing, misshapen or non-finite input.
+
+    Args:
+        time_dim: True for training batches (B, n_obs_steps, ...), False for one step (B, ...).
+    """
+    lead = 2 if time_dim else 1
+    lead_text = "(B, n_obs_steps, " if time_dim else "(B, "
+    for key, expected in config.required_inputs().items():
+        if key not in batch:
+            raise ValueError(
+                f"The `affordtraj` policy (conditioning={config.conditioning!r}) needs '{key}' in its input, "
+                f"but got only {sorted(k for k in batch if k.startswith('observation.'))}. Run the policy's "
+                "preprocessor (make_pre_post_processors) on observations that include it."
+            )
+        value = batch[key]
+        shape = tuple(value.shape)
+        ok = len(shape) == lead + len(expected) and all(
+            e is None or s == e for s, e in zip(shape[lead:], expected, strict=True)
+        )
+        if not ok:
+            want = lead_text + ", ".join("*" if e is None else str(e) for e in expected) + ")"
+            hint = (
+                " Point clouds must be resampled to exactly num_points rows with "
+                "`lerobot_affordtraj.pointcloud.prepare_point_cloud`."
+                if key == OBS_POINTCLOUD
+                else ""
+            )
+            raise ValueError(f"'{key}' has shape {shape}, expected {want}.{hint}")
+        if not torch.isfinite(value).all():
+            bad = int((~torch.isfinite(value)).sum())
+            hint = (
+                " Drop invalid points (NaN depth, missing returns) with "
+                "`lerobot_affordtraj.pointcloud.prepare_point_cloud` before calling the policy."
+                if key == OBS_POINTCLOUD
+                else " Fix the sensor/perception step that produces it."
+            )
+            raise ValueError(f"'{key}' contains {bad} NaN/inf values.{hint}")
+
+
+class AffordTrajModel(nn.Module):
+    """Observation encoders + FiLM-conditioned 1D U-Net denoiser + DDIM (pure torch, no LeRobot plumbing)."""
+
+    def __init__(self, config: AffordTrajConfig):
+        super().__init__()
+        self.config = config
+        spec = config.conditioning_spec
+        state_dim = config.input_features[OBS_STATE].shape[0]
+        action_dim = config.action_feature.shape[0]
+
+        pc_in = 6 if config.pointcloud_use_rgb else 3
+        self.pointcloud_encoder = AffordTrajPointCloudEncoder(
+            pc_in, tuple(config.pointcloud_encoder_dims), config.pointcloud_feature_dim
+        )
+        self.state_encoder = make_mlp(state_dim, tuple(config.state_mlp_dims))
+        per_step = config.pointcloud_feature_dim + config.state_mlp_dims[-1]
+
+        self.static_affordance_encoder = None
+        if spec.static_key is not None:
+            self.static_affordance_encoder = make_mlp(
+                3, (config.static_affordance_hidden_dim, config.static_affordance_feature_dim)
+            )
+            per_step += config.static_affordance_feature_dim
+
+        self.trajectory_encoder = None
+        if spec.trajectory_key is not None:
+            self.trajectory_encoder = AffordTrajTrajectoryEncoder(
+                in_dim=spec.trajectory_dim,
+                length=config.affordance_horizon,
+                d_model=config.trajectory_d_model,
+                num_layers=config.trajectory_num_layers,
+                num_heads=config.trajectory_num_heads,
+                ff_dim=config.trajectory_ff_dim,
+                dropout=config.trajectory_dropout,
+            )
+            per_step += config.trajectory_d_model
+
+        self.global_cond_dim = per_step * config.n_obs_steps
+        self.unet = make_conditional_unet(
+            UnetSpec(
+                input_dim=action_dim,
+                down_dims=tuple(config.down_dims),
+                kernel_size=config.kernel_size,
+                n_groups=config.n_groups,
+                diffusion_step_embed_dim=config.diffusion_step_embed_dim,
+                use_film_scale_modulation=config.use_film_scale_modulation,
+            ),
+            global_cond_dim=self.global_cond_dim,
+        )
+        self.noise_scheduler = make_noise_scheduler(config)
+
+    def encode_observations(self, batch: dict[str, Tensor]) -> Tensor:
+        """Global conditioning (B, global_cond_dim) from normalized observations with time dims.
+
+        Args:
+            batch: "observation.pointcloud" (B, T, N, 6), "observation.state" (B, T, S), and per
+                conditioning "…contact_point"/"…object_center" (B, T, 3), trajectories (B, T, H, D).
+        """
+        spec = self.config.conditioning_spec
+        points = batch[OBS_POINTCLOUD]
+        b = points.shape[0]
+        if not self.config.pointcloud_use_rgb:
+            points = points[..., :3]
+        features = [
+            self.pointcloud_encoder(points.flatten(0, 1)),
+            self.state_encoder(batch[OBS_STATE].flatten(0, 1)),
+        ]
+        if self.static_affordance_encoder is not None:
+            features.append(self.static_affordance_encoder(batch[spec.static_key].flatten(0, 1)))
+        if self.trajectory_encoder is not None:
+            features.append(self.trajectory_encoder(batch[spec.trajectory_key].flatten(0, 1)))
+        # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
+        return torch.cat(features, dim=-1).reshape(b, -1)
+
+    def conditional_sample(
+        self, global_cond: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """DDIM sampling of a normalized action sequence (B, horizon, A) given (B, global_cond_dim)."""
+        action_dim = self.config.action_feature.shape[0]
+        shape = (global_cond.shape[0], self.config.horizon, action_dim)
+        if noise is None:
+            sample = torch.randn(shape, device=global_cond.device, dtype=global_cond.dtype, generator=generator)
+        else:
+            if tuple(noise.shape) != shape:
+                raise ValueError(f"`noise` has shape {tuple(noise.shape)}, expected {shape}.")
+            sample = noise.to(device=global_cond.device, dtype=global_cond.dtype)
+        self.noise_scheduler.set_timesteps(self.config.num_inference_steps)
+        for t in self.noise_scheduler.timesteps:
+            timestep = torch.full((shape[0],), int(t), dtype=torch.long, device=sample.device)
+            model_output = self.unet(sample, timestep, global_cond=global_cond)
+            sample = self.noise_scheduler.step(model_output, t, sample, generator=generator).prev_sample
+        return sample
+
+    def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
+        """(B, n_action_steps, A) normalized actions from observations with time dims (B, n_obs_steps, ...)."""
+        actions = self.conditional_sample(self.encode_observations(batch), noise=noise)
+        start = self.config.n_obs_steps - 1
+        return actions[:, start : start + self.config.n_action_steps]
+
+    def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
+        """Denoising loss: MSE to the noise ("epsilon") or to the clean actions ("sample").
+
+        Args:
+            batch: observations (B, n_obs_steps, ...), "action" (B, horizon, A) and, if padding is
+                masked, "action_is_pad" (B, horizon).
+        """
+        trajectory = batch[ACTION]
+        if trajectory.shape[1] != self.config.horizon:
+            raise ValueError(
+                f"'{ACTION}' has {trajectory.shape[1]} steps, expected horizon={self.config.horizon}."
+            )
+        global_cond = self.encode_observations(batch)
+        noise = torch.randn_like(trajectory)
+        timesteps = torch.randint(
+            0, self.config.num_train_timesteps, (trajectory.shape[0],), device=trajectory.device
+        ).long()
+        noisy = self.noise_scheduler.add_noise(trajectory, noise, timesteps)
+        pred = self.unet(noisy, timesteps, global_cond=global_cond)
+        target = noise if self.config.prediction_type == "epsilon" else trajectory
+        loss = nn.functional.mse_loss(pred, target, reduction="none")
+        if self.config.do_mask_loss_for_padding:
+            if "action_is_pad" not in batch:
+                raise ValueError("`do_mask_loss_for_padding` needs 'action_is_pad' in the batch.")
+            loss = loss * (~batch["action_is_pad"]).unsqueeze(-1)
+        return loss.mean()

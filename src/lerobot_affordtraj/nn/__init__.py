@@ -1,0 +1,1 @@
+"""Pure torch modules (no LeRobot policy plumbing): observation encoders and the conditional U-Net."""

@@ -1,0 +1,131 @@
+"""AffordTrajPolicy: training loss, action chunking, history, reset, bad input, every conditioning."""
+
+import pytest
+import torch
+
+from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
+from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_POINTCLOUD
+
+from helpers import frame_observation, make_tiny_policy, training_batch
+
+
+@pytest.mark.parametrize("conditioning", sorted(CONDITIONING_MODES))
+@pytest.mark.parametrize("prediction_type", ["epsilon", "sample"])
+def test_forward_and_backward_each_conditioning(synthetic_dataset, conditioning, prediction_type):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset, conditioning=conditioning, prediction_type=prediction_type)
+    batch = pre(training_batch(synthetic_dataset, policy))
+    assert batch[OBS_POINTCLOUD].shape == (4, 2, 64, 6)
+    loss, info = policy.forward(batch)
+    assert loss.ndim == 0 and torch.isfinite(loss) and info["loss"] == pytest.approx(loss.item())
+    loss.backward()
+    grads = [p.grad for p in policy.parameters() if p.requires_grad]
+    assert all(g is not None for g in grads), "every parameter of the chosen conditioning must get a gradient"
+    spec = CONDITIONING_MODES[conditioning]
+    assert (policy.model.static_affordance_encoder is not None) == (spec.static_key is not None)
+    assert (policy.model.trajectory_encoder is not None) == (spec.trajectory_key is not None)
+
+
+def test_training_reduces_loss(synthetic_dataset):
+    torch.manual_seed(0)
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    batch = pre(training_batch(synthetic_dataset, policy))
+    opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
+
+    def mean_loss():
+        torch.manual_seed(123)
+        with torch.no_grad():
+            return sum(policy.forward(batch)[0].item() for _ in range(8)) / 8
+
+    before = mean_loss()
+    for _ in range(60):
+        opt.zero_grad()
+        policy.forward(batch)[0].backward()
+        opt.step()
+    after = mean_loss()
+    print(f"denoising loss before {before:.3f} after 60 steps {after:.3f}")
+    assert after < 0.7 * before
+
+
+def test_select_action_chunks_16_predicted_8_executed(synthetic_dataset, monkeypatch):
+    policy, pre, post = make_tiny_policy(synthetic_dataset)
+    assert (policy.config.horizon, policy.config.n_action_steps) == (16, 8)
+    calls = []
+    original = policy.model.conditional_sample
+
+    def counting(*args, **kwargs):
+        out = original(*args, **kwargs)
+        calls.append(out.shape)
+        return out
+
+    monkeypatch.setattr(policy.model, "conditional_sample", counting)
+    policy.reset()
+    actions = []
+    for i in range(17):
+        actions.append(post(policy.select_action(pre(frame_observation(synthetic_dataset, i)))))
+    assert [tuple(s) for s in calls] == [(1, 16, 4)] * 3  # steps 0, 8 and 16
+    assert all(a.shape == (1, 4) for a in actions)
+    # History: the queue holds exactly n_obs_steps observations of the keys the model uses.
+    assert set(policy._queues) == {*policy.input_keys, "action"}
+    assert all(len(policy._queues[k]) == 2 for k in policy.input_keys)
+
+
+def test_predict_action_chunk_and_reset(synthetic_dataset):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = pre(frame_observation(synthetic_dataset, 3))
+    chunk = policy.predict_action_chunk(obs)
+    assert chunk.shape == (1, 8, 4)
+    policy.reset()
+    assert all(len(q) == 0 for q in policy._queues.values())
+
+
+def test_select_action_does_not_mutate_input(synthetic_dataset):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = pre(frame_observation(synthetic_dataset, 3))
+    keys = set(obs)
+    policy.select_action(obs)
+    assert set(obs) == keys
+
+
+def test_nan_point_cloud_at_inference_names_key_and_fix(synthetic_dataset):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = frame_observation(synthetic_dataset, 0)
+    obs[OBS_POINTCLOUD][5, 1] = float("nan")
+    with pytest.raises(ValueError, match=r"'observation\.pointcloud' contains 1 NaN.*prepare_point_cloud"):
+        policy.select_action(pre(obs))
+
+
+def test_wrong_point_cloud_shape_names_key_and_fix(synthetic_dataset):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = frame_observation(synthetic_dataset, 0)
+    obs[OBS_POINTCLOUD] = obs[OBS_POINTCLOUD][:50]
+    with pytest.raises(ValueError, match=r"'observation\.pointcloud' has shape \(1, 50, 6\), expected \(B, 64, 6\)"):
+        policy.select_action(pre(obs))
+
+
+def test_missing_input_at_inference_names_key(synthetic_dataset):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = frame_observation(synthetic_dataset, 0)
+    del obs[OBS_CONTACT_POINT]
+    with pytest.raises(ValueError, match=r"needs 'observation\.contact_point'"):
+        policy.select_action(pre(obs))
+
+
+def test_dataset_lacking_required_feature_names_key_and_fix(synthetic_dataset):
+    from lerobot.utils.feature_utils import dataset_to_policy_features
+
+    from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
+    from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+    from helpers import TINY
+
+    features = dataset_to_policy_features(synthetic_dataset.meta.features)
+    cfg = AffordTrajConfig(**TINY, conditioning="full")
+    cfg.output_features = {"action": features.pop("action")}
+    cfg.input_features = {k: v for k, v in features.items() if k != OBS_CONTACT_POINT}
+    with pytest.raises(ValueError, match=r"needs the input feature 'observation\.contact_point'.*--policy\.conditioning=dp3"):
+        AffordTrajPolicy(cfg)
+
+
+def test_num_points_mismatch_names_fix(synthetic_dataset):
+    with pytest.raises(ValueError, match=r"has 64 points but `policy\.num_points` is 512"):
+        make_tiny_policy(synthetic_dataset, num_points=512)
