@@ -1,0 +1,194 @@
+"""Policy-core benchmark: parameter counts, train-step time and action-chunk latency, side by side with
+LeRobot's in-tree `diffusion` policy at the same U-Net size. Prints numbers; asserts nothing.
+
+    .venv/bin/python benchmarks/bench_policy.py [--repeats 5] [--device cpu]
+
+Feature sizes mimic the ManiSkill3 setup: 512-point clouds, state 16 (qpos 9 + TCP pose 7), action 4
+(pd_ee_delta_pos + gripper), H = 4. LeRobot's diffusion policy needs an image or an environment state;
+it gets a 64-dim environment state (the width of our point feature), so the comparison isolates
+what the affordtraj encoders (DP3 point encoder, MLPs, trajectory Transformer) add to the shared U-Net.
+Timings interleave the two policies in one run (this machine is noisy) and report medians.
+"""
+
+import argparse
+import statistics
+import time
+
+import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
+from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
+
+from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
+from lerobot_affordtraj.constants import (
+    ACTION,
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_CONTACT_POINT,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+)
+from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+N_POINTS, STATE_DIM, ACTION_DIM, H, ENV_DIM = 512, 16, 4, 4, 64
+
+
+def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cpu") -> AffordTrajPolicy:
+    cfg = AffordTrajConfig(preset=preset, conditioning=conditioning, device=device)
+    cfg.input_features = {
+        OBS_POINTCLOUD: PolicyFeature(FeatureType.STATE, (N_POINTS, 6)),
+        OBS_STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
+        OBS_CONTACT_POINT: PolicyFeature(FeatureType.STATE, (3,)),
+        OBS_AFFORDANCE_TRAJECTORY: PolicyFeature(FeatureType.STATE, (H, 3)),
+    }
+    cfg.output_features = {ACTION: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
+    return AffordTrajPolicy(cfg).to(device)
+
+
+def diffusion_policy(down_dims, step_embed: int, device: str = "cpu") -> DiffusionPolicy:
+    cfg = DiffusionConfig(
+        down_dims=down_dims,
+        diffusion_step_embed_dim=step_embed,
+        horizon=16,
+        n_action_steps=8,
+        n_obs_steps=2,
+        noise_scheduler_type="DDIM",
+        num_inference_steps=10,
+        device=device,
+    )
+    cfg.input_features = {
+        OBS_STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
+        "observation.environment_state": PolicyFeature(FeatureType.ENV, (ENV_DIM,)),
+    }
+    cfg.output_features = {ACTION: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
+    return DiffusionPolicy(cfg).to(device)
+
+
+def train_batch(kind: str, b: int, device: str) -> dict:
+    batch = {
+        OBS_STATE: torch.rand(b, 2, STATE_DIM) * 2 - 1,
+        ACTION: torch.rand(b, 16, ACTION_DIM) * 2 - 1,
+        "action_is_pad": torch.zeros(b, 16, dtype=torch.bool),
+    }
+    if kind == "affordtraj":
+        batch[OBS_POINTCLOUD] = torch.rand(b, 2, N_POINTS, 6) * 2 - 1
+        batch[OBS_CONTACT_POINT] = torch.rand(b, 2, 3) * 2 - 1
+        batch[OBS_AFFORDANCE_TRAJECTORY] = torch.rand(b, 2, H, 3) * 2 - 1
+    else:
+        batch["observation.environment_state"] = torch.rand(b, 2, ENV_DIM) * 2 - 1
+    return {k: v.to(device) for k, v in batch.items()}
+
+
+def obs_step(kind: str, device: str) -> dict:
+    return {k: v[:, -1] for k, v in train_batch(kind, 1, device).items() if k.startswith("observation.")}
+
+
+def sync(device: str) -> None:
+    if device.startswith("cuda"):
+        torch.cuda.synchronize()
+
+
+def time_train_step(policy, kind: str, b: int, device: str):
+    opt = torch.optim.AdamW(policy.parameters(), lr=1e-4)
+    batch = train_batch(kind, b, device)
+    policy.train()
+
+    def run():
+        sync(device)
+        t = time.perf_counter()
+        opt.zero_grad()
+        loss, _ = policy.forward(batch)
+        loss.backward()
+        opt.step()
+        sync(device)
+        return time.perf_counter() - t
+
+    return run
+
+
+def time_chunk(policy, kind: str, device: str):
+    obs = obs_step(kind, device)
+
+    def run():
+        policy.reset()
+        sync(device)
+        t = time.perf_counter()
+        with torch.no_grad():
+            policy.select_action(dict(obs))  # predicts a 16-step chunk, returns the first of 8 actions
+        sync(device)
+        return time.perf_counter() - t
+
+    return run
+
+
+def interleaved(runs: dict, repeats: int, warmup: int = 1) -> dict:
+    for fn in runs.values():
+        for _ in range(warmup):
+            fn()
+    samples = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, fn in runs.items():
+            samples[name].append(fn())
+    return {name: statistics.median(v) for name, v in samples.items()}
+
+
+def count(policy) -> int:
+    return sum(p.numel() for p in policy.parameters())
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--batch-size", type=int, default=64)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--skip-paper-timing", action="store_true", help="only count the paper preset's parameters")
+    args = parser.parse_args()
+    dev = args.device
+    torch.manual_seed(0)
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, device {dev}")
+
+    print("\n== parameter counts (state 16, action 4, 512 points, H=4) ==")
+    for preset in ("small", "paper"):
+        for cond in ("dp3", "full"):
+            p = affordtraj_policy(preset, cond, "cpu")
+            unet = count(p.model.unet)
+            print(f"affordtraj preset={preset:5s} conditioning={cond:4s}: {count(p) / 1e6:8.2f} M "
+                  f"(U-Net {unet / 1e6:.2f} M, encoders {(count(p) - unet) / 1e6:.3f} M)")
+            del p
+    for name, dims, emb in (("small", (64, 128, 256), 64), ("paper", (512, 1024, 2048), 128)):
+        print(f"lerobot diffusion, U-Net {name} {dims}: {count(diffusion_policy(dims, emb, 'cpu')) / 1e6:8.2f} M")
+
+    print(f"\n== small preset: train step at batch {args.batch_size}, chunk latency (medians of {args.repeats}) ==")
+    ours = affordtraj_policy("small", "full", dev)
+    theirs = diffusion_policy((64, 128, 256), 64, dev)
+    train = interleaved(
+        {
+            "affordtraj": time_train_step(ours, "affordtraj", args.batch_size, dev),
+            "diffusion": time_train_step(theirs, "diffusion", args.batch_size, dev),
+        },
+        args.repeats,
+    )
+    chunk = interleaved(
+        {"affordtraj": time_chunk(ours, "affordtraj", dev), "diffusion": time_chunk(theirs, "diffusion", dev)},
+        max(args.repeats, 10),
+    )
+    for name in ("affordtraj", "diffusion"):
+        print(f"{name:10s}: train step {train[name] * 1e3:8.1f} ms   select_action per 8-action chunk "
+              f"(10 DDIM steps) {chunk[name] * 1e3:7.1f} ms")
+    print(f"ratio affordtraj/diffusion: train step {train['affordtraj'] / train['diffusion']:.2f}x, "
+          f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x")
+
+    if not args.skip_paper_timing:
+        print("\n== paper preset: chunk latency (batch 1) ==")
+        ours_p = affordtraj_policy("paper", "full", dev)
+        theirs_p = diffusion_policy((512, 1024, 2048), 128, dev)
+        chunk_p = interleaved(
+            {"affordtraj": time_chunk(ours_p, "affordtraj", dev), "diffusion": time_chunk(theirs_p, "diffusion", dev)},
+            3,
+        )
+        for name, v in chunk_p.items():
+            print(f"{name:10s}: select_action per 8-action chunk {v * 1e3:8.1f} ms")
+        print(f"ratio affordtraj/diffusion: chunk {chunk_p['affordtraj'] / chunk_p['diffusion']:.2f}x")
+
+
+if __name__ == "__main__":
+    main()

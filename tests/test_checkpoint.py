@@ -1,0 +1,142 @@
+"""Checkpoints: exact round trip of policy + processors, strict state-dict keys, the Hub push file list."""
+
+import fnmatch
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import huggingface_hub
+import pytest
+import torch
+from lerobot.configs.default import DatasetConfig
+from lerobot.configs.train import TrainPipelineConfig
+from lerobot.policies.factory import make_pre_post_processors
+from safetensors.torch import load_file, save_file
+
+from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+from helpers import frame_observation, make_tiny_policy, training_batch
+
+INFERENCE_FILES = {
+    "config.json",
+    "model.safetensors",
+    "policy_preprocessor.json",
+    "policy_preprocessor_step_3_normalizer_processor.safetensors",
+    "policy_preprocessor_step_4_affordtraj_geometry_normalizer.safetensors",
+    "policy_postprocessor.json",
+    "policy_postprocessor_step_0_unnormalizer_processor.safetensors",
+}
+
+
+def assert_state_dict_keys_match(policy: torch.nn.Module, checkpoint_dir: Path) -> None:
+    """Fail on any missing or unexpected key (LeRobot's from_pretrained only warns)."""
+    saved = set(load_file(str(checkpoint_dir / "model.safetensors")))
+    expected = set(policy.state_dict())
+    missing, unexpected = sorted(expected - saved), sorted(saved - expected)
+    assert not missing and not unexpected, f"missing keys {missing}, unexpected keys {unexpected}"
+
+
+def actions_for(policy, pre, post, dataset, seed=7, steps=10):
+    policy.reset()
+    gen = torch.Generator().manual_seed(seed)
+    out = []
+    for i in range(steps):
+        noise = torch.randn(1, policy.config.horizon, 4, generator=gen)
+        out.append(post(policy.select_action(pre(frame_observation(dataset, i)), noise=noise)))
+    return torch.cat(out)
+
+
+def trained_tiny_policy(dataset, steps=3):
+    torch.manual_seed(0)
+    policy, pre, post = make_tiny_policy(dataset)
+    batch = pre(training_batch(dataset, policy))
+    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
+    for _ in range(steps):
+        opt.zero_grad()
+        policy.forward(batch)[0].backward()
+        opt.step()
+    return policy, pre, post
+
+
+def test_round_trip_reproduces_actions_exactly(synthetic_dataset, tmp_path):
+    policy, pre, post = trained_tiny_policy(synthetic_dataset)
+    policy.save_pretrained(tmp_path)
+    pre.save_pretrained(tmp_path)
+    post.save_pretrained(tmp_path)
+    assert INFERENCE_FILES <= {p.name for p in tmp_path.iterdir()}
+    assert_state_dict_keys_match(policy, tmp_path)
+
+    loaded = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+    pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(tmp_path))
+    assert loaded.config.conditioning == policy.config.conditioning
+    assert tuple(loaded.config.down_dims) == tuple(policy.config.down_dims)
+    a = actions_for(policy, pre, post, synthetic_dataset)
+    b = actions_for(loaded, pre2, post2, synthetic_dataset)
+    assert torch.equal(a, b)
+    # Same seed, same actions; another seed gives other actions (the comparison is not vacuous).
+    assert not torch.equal(a, actions_for(policy, pre, post, synthetic_dataset, seed=8))
+
+
+def test_key_check_catches_missing_and_unexpected_keys(synthetic_dataset, tmp_path):
+    policy, _, _ = make_tiny_policy(synthetic_dataset)
+    policy.save_pretrained(tmp_path)
+    tensors = load_file(str(tmp_path / "model.safetensors"))
+    dropped = next(iter(tensors))
+    tensors.pop(dropped)
+    tensors["model.not_a_parameter"] = torch.zeros(1)
+    save_file(tensors, str(tmp_path / "model.safetensors"))
+    with pytest.raises(AssertionError, match="missing keys"):
+        assert_state_dict_keys_match(policy, tmp_path)
+    with pytest.raises(RuntimeError):
+        AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+
+
+def test_push_uploads_every_file_inference_needs(synthetic_dataset, tmp_path, monkeypatch):
+    policy, pre, post = trained_tiny_policy(synthetic_dataset, steps=1)
+    policy.config.repo_id = "someone/affordtraj-test"
+    uploads: list[dict] = []
+    mirror = tmp_path / "hub"
+
+    def fake_create_repo(self, repo_id, **kwargs):
+        return SimpleNamespace(repo_id=repo_id)
+
+    def fake_upload_folder(self, *, repo_id, folder_path, allow_patterns=None, ignore_patterns=None, **kwargs):
+        allow = [allow_patterns] if isinstance(allow_patterns, str) else allow_patterns
+        ignore = [ignore_patterns] if isinstance(ignore_patterns, str) else (ignore_patterns or [])
+        files = []
+        for path in Path(folder_path).rglob("*"):
+            rel = path.relative_to(folder_path).as_posix()
+            if path.is_file() and (allow is None or any(fnmatch.fnmatch(rel, p) for p in allow)) and not any(
+                fnmatch.fnmatch(rel, p) for p in ignore
+            ):
+                files.append(rel)
+                (mirror / rel).parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy(path, mirror / rel)
+        uploads.append({"repo_id": repo_id, "files": sorted(files)})
+        return SimpleNamespace(repo_url=SimpleNamespace(url=f"https://huggingface.co/{repo_id}"))
+
+    monkeypatch.setattr(huggingface_hub.HfApi, "create_repo", fake_create_repo)
+    monkeypatch.setattr(huggingface_hub.HfApi, "upload_folder", fake_upload_folder)
+    # Model-card validation is a Hub request too (it POSTs the card to the Hub's validator).
+    validated = []
+    monkeypatch.setattr(huggingface_hub.RepoCard, "validate", lambda self, **kw: validated.append(self))
+
+    cfg = TrainPipelineConfig(
+        dataset=DatasetConfig(repo_id=synthetic_dataset.repo_id, root=str(synthetic_dataset.root)),
+        policy=policy.config,
+    )
+    policy.push_model_to_hub(cfg, dataset_meta=synthetic_dataset.meta)
+    pre.push_to_hub(policy.config.repo_id)
+    post.push_to_hub(policy.config.repo_id)
+
+    assert len(validated) == 1 and "affordtraj" in str(validated[0])
+    assert [u["repo_id"] for u in uploads] == ["someone/affordtraj-test"] * 3
+    pushed = {f for u in uploads for f in u["files"]}
+    assert INFERENCE_FILES | {"train_config.json", "README.md"} <= pushed, sorted(pushed)
+    # The uploaded files alone restore the same policy.
+    loaded = AffordTrajPolicy.from_pretrained(mirror, strict=True)
+    pre2, post2 = make_pre_post_processors(loaded.config, pretrained_path=str(mirror))
+    assert torch.equal(
+        actions_for(policy, pre, post, synthetic_dataset, steps=3),
+        actions_for(loaded, pre2, post2, synthetic_dataset, steps=3),
+    )
