@@ -37,7 +37,7 @@ def test_small_preset_fills_only_unset_fields():
         ({"preset": "huge"}, "`preset` must be one of"),
         ({"conditioning": "center+traj"}, "`conditioning` must be one of"),
         ({"prediction_type": "v_prediction"}, "`prediction_type`"),
-        ({"horizon": 12}, "multiple of 2 \\*\\* len\\(down_dims\\)"),
+        ({"horizon": 10}, "multiple of 2 \\*\\* \\(len\\(down_dims\\) - 1\\)"),
         ({"n_action_steps": 16}, "`n_action_steps`"),
         ({"num_inference_steps": 0}, "`num_inference_steps`"),
     ],

@@ -77,7 +77,7 @@ class AffordTrajConfig(PreTrainedConfig):
         n_obs_steps: Number of environment steps worth of observations passed to the policy (the
             current step and the ones before it).
         horizon: Number of actions predicted by one diffusion sample (must be a multiple of
-            2 ** len(down_dims)).
+            2 ** (len(down_dims) - 1), the U-Net's downsampling factor).
         n_action_steps: Number of predicted actions executed before the policy predicts again.
         normalization_mapping: Maps a FeatureType name to a NormalizationMode. Only `observation.state`
             and `action` go through LeRobot's normalizer with it; the point cloud and every
@@ -208,10 +208,12 @@ class AffordTrajConfig(PreTrainedConfig):
             )
         if self.prediction_type not in ("epsilon", "sample"):
             raise ValueError(f"`prediction_type` must be 'epsilon' or 'sample', got {self.prediction_type!r}.")
-        if self.horizon % (2 ** len(self.down_dims)) != 0:
+        # The U-Net halves the sequence once per stage but the last (len(down_dims) - 1 times).
+        factor = 2 ** (len(self.down_dims) - 1)
+        if self.horizon % factor != 0:
             raise ValueError(
-                f"`horizon` ({self.horizon}) must be a multiple of 2 ** len(down_dims) "
-                f"(= {2 ** len(self.down_dims)}, down_dims={self.down_dims})."
+                f"`horizon` ({self.horizon}) must be a multiple of 2 ** (len(down_dims) - 1) "
+                f"(= {factor}, down_dims={self.down_dims})."
             )
         if not 1 <= self.n_action_steps <= self.horizon - self.n_obs_steps + 1:
             raise ValueError(
