@@ -5,7 +5,7 @@ touches (LeRobotDataset v3, `lerobot-train --policy.type=affordtraj`, the saved 
 `--policy.path`-style loading) on the synthetic sliding-box task, and compares conditionings on the
 same data and held-out episodes: the error of the first predicted action against the demonstrated one.
 
-    .venv/bin/python examples/synthetic_quickstart.py [--steps 300] [--conditioning full dp3] [--out DIR]
+    .venv/bin/python examples/synthetic_quickstart.py [--steps 600] [--conditioning full dp3] [--out DIR]
 """
 
 import argparse
@@ -32,6 +32,8 @@ def train(dataset, conditioning: str, steps: int, out: Path) -> Path:
         f"--dataset.repo_id={dataset.repo_id}",
         f"--dataset.root={dataset.root}",
         f"--steps={steps}",
+        # LeRobot-style warm-up of 500 steps would leave a short run at a tiny learning rate.
+        f"--policy.scheduler_warmup_steps={min(500, steps // 10)}",
         "--batch_size=32",
         "--num_workers=1",
         f"--save_freq={steps}",
@@ -53,6 +55,9 @@ def held_out_error(checkpoint: Path, dataset) -> tuple[float, float]:
 
     policy = AffordTrajPolicy.from_pretrained(checkpoint, strict=True)
     pre, post = make_pre_post_processors(policy.config, pretrained_path=str(checkpoint))
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    dataset = LeRobotDataset(dataset.repo_id, root=dataset.root)  # read mode
     errors = []
     gen = torch.Generator().manual_seed(0)
     for ep in range(dataset.meta.total_episodes):
@@ -73,7 +78,7 @@ def held_out_error(checkpoint: Path, dataset) -> tuple[float, float]:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--steps", type=int, default=300)
+    parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--conditioning", nargs="+", default=["full", "dp3"])
     parser.add_argument("--out", type=Path, default=Path("outputs/synthetic_quickstart"))
     args = parser.parse_args()

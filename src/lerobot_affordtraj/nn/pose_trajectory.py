@@ -26,8 +26,9 @@ class PoseTrajectoryDiffusion(nn.Module):
         horizon: H, number of predicted future poses (paper: 4).
         down_dims, step_embed_dim, kernel_size, n_groups: U-Net sizes.
         num_train_timesteps, num_inference_steps, beta_schedule, beta_start, beta_end: diffusion schedule.
-        translation_scale: Metres mapped to 1 before diffusion (translations in the object frame are
-            centimetres to decimetres; the quaternion part is already O(1)).
+        translation_scale: Metres mapped to 1 before diffusion. Translations (of the history and of
+            the future) are taken relative to the last observed position, so the model diffuses the
+            motion ahead rather than the absolute layout; the quaternion part is already O(1).
         renormalize_every_step: Renormalise + canonicalise q after each DDIM step (the paper); the
             final sample is always renormalised.
     """
@@ -70,12 +71,13 @@ class PoseTrajectoryDiffusion(nn.Module):
             prediction_type="epsilon",
         )
 
-    def _to_model(self, poses: Tensor) -> Tensor:
+    def _to_model(self, poses: Tensor, origin: Tensor) -> Tensor:
+        """Translations relative to the last observed position `origin` (B, 3), scaled; q canonical."""
         q = quat_canonical(quat_normalize(poses[..., 3:]))
-        return torch.cat([poses[..., :3] / self.translation_scale, q], dim=-1)
+        return torch.cat([(poses[..., :3] - origin.unsqueeze(1)) / self.translation_scale, q], dim=-1)
 
-    def _from_model(self, x: Tensor) -> Tensor:
-        return torch.cat([x[..., :3] * self.translation_scale, x[..., 3:]], dim=-1)
+    def _from_model(self, x: Tensor, origin: Tensor) -> Tensor:
+        return torch.cat([x[..., :3] * self.translation_scale + origin.unsqueeze(1), x[..., 3:]], dim=-1)
 
     @staticmethod
     def _fix_quaternions(x: Tensor) -> Tensor:
@@ -98,8 +100,9 @@ class PoseTrajectoryDiffusion(nn.Module):
     def compute_loss(self, history: Tensor, future: Tensor) -> Tensor:
         """eq:traj_loss, MSE between the injected and the predicted noise. history (B, h, 7), future (B, H, 7)."""
         self._check_history(history)
-        x0 = self._to_model(future)
-        cond = self._to_model(history).flatten(1)
+        origin = history[:, -1, :3]
+        x0 = self._to_model(future, origin)
+        cond = self._to_model(history, origin).flatten(1)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (x0.shape[0],), device=x0.device)
         pred = self.unet(self.scheduler.add_noise(x0, noise, t), t, global_cond=cond)
@@ -109,7 +112,8 @@ class PoseTrajectoryDiffusion(nn.Module):
     def sample(self, history: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None) -> Tensor:
         """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM."""
         self._check_history(history)
-        cond = self._to_model(history).flatten(1)
+        origin = history[:, -1, :3]
+        cond = self._to_model(history, origin).flatten(1)
         shape = (history.shape[0], self.horizon, 7)
         x = noise if noise is not None else torch.randn(shape, generator=generator, dtype=cond.dtype)
         x = x.to(device=cond.device, dtype=cond.dtype)
@@ -119,4 +123,4 @@ class PoseTrajectoryDiffusion(nn.Module):
             x = self.scheduler.step(self.unet(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
             if self.renormalize_every_step:
                 x = self._fix_quaternions(x)
-        return self._from_model(self._fix_quaternions(x))
+        return self._from_model(self._fix_quaternions(x), origin)

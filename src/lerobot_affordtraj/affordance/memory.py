@@ -1,0 +1,96 @@
+"""Affordance memory M = {(l, c, z, T)} and nearest-neighbour retrieval within a task.
+
+Each entry holds the task label l, the contact point c in the object frame, the appearance embedding
+z of the object crop, the object pose T (world, at the demo's contact event), and what contact
+transfer needs: the RGB crop and the contact pixel in it. Everything is a tensor (saved in
+safetensors as a processor step's state); the task labels are JSON (the step's config).
+"""
+
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor
+
+STATE_KEYS = ("task_index", "contact", "embedding", "pose", "crop", "contact_pixel")
+
+
+@dataclass
+class AffordanceMemory:
+    """Tensors of M entries.
+
+    Attributes:
+        tasks: Task labels; `task_index` points into it.
+        task_index: (M,) int64.
+        contact: (M, 3) contact point in the object frame.
+        embedding: (M, D) unit-norm appearance embeddings.
+        pose: (M, 7) object pose [x y z qw qx qy qz], world frame.
+        crop: (M, S, S, 3) uint8 RGB crops of the object.
+        contact_pixel: (M, 2) float (u, v) of the contact point in the crop.
+        encoder: Name of the image encoder that made the embeddings (retrieval must use the same).
+    """
+
+    tasks: list[str] = field(default_factory=list)
+    task_index: Tensor = field(default_factory=lambda: torch.zeros(0, dtype=torch.long))
+    contact: Tensor = field(default_factory=lambda: torch.zeros(0, 3))
+    embedding: Tensor = field(default_factory=lambda: torch.zeros(0, 0))
+    pose: Tensor = field(default_factory=lambda: torch.zeros(0, 7))
+    crop: Tensor = field(default_factory=lambda: torch.zeros(0, 0, 0, 3, dtype=torch.uint8))
+    contact_pixel: Tensor = field(default_factory=lambda: torch.zeros(0, 2))
+    encoder: str = ""
+
+    def __len__(self) -> int:
+        return int(self.task_index.shape[0])
+
+    def add(self, task: str, contact, embedding, pose, crop, contact_pixel, encoder: str) -> None:
+        """Append one entry (embedding (D,), crop (S, S, 3) uint8)."""
+        if self.encoder and encoder != self.encoder:
+            raise ValueError(f"memory embeddings come from {self.encoder!r}, not {encoder!r}; use one encoder.")
+        self.encoder = encoder
+        if task not in self.tasks:
+            self.tasks.append(task)
+        emb = torch.nn.functional.normalize(torch.as_tensor(embedding, dtype=torch.float32).reshape(1, -1), dim=-1)
+        crop_t = torch.as_tensor(crop, dtype=torch.uint8).unsqueeze(0)
+        if len(self):
+            if emb.shape[1] != self.embedding.shape[1]:
+                raise ValueError(f"embedding width {emb.shape[1]} differs from the memory's {self.embedding.shape[1]}.")
+            if crop_t.shape[1:] != self.crop.shape[1:]:
+                raise ValueError(f"crop shape {tuple(crop_t.shape[1:])} differs from the memory's {tuple(self.crop.shape[1:])}.")
+        first = len(self) == 0
+
+        def cat(old: Tensor, new: Tensor) -> Tensor:
+            return new if first else torch.cat([old, new])
+
+        self.task_index = cat(self.task_index, torch.tensor([self.tasks.index(task)]))
+        self.contact = cat(self.contact, torch.as_tensor(contact, dtype=torch.float32).reshape(1, 3))
+        self.embedding = cat(self.embedding, emb)
+        self.pose = cat(self.pose, torch.as_tensor(pose, dtype=torch.float32).reshape(1, 7))
+        self.crop = cat(self.crop, crop_t)
+        self.contact_pixel = cat(self.contact_pixel, torch.as_tensor(contact_pixel, dtype=torch.float32).reshape(1, 2))
+
+    def retrieve(self, task: str, embedding: Tensor) -> tuple[int, float]:
+        """Index and cosine similarity of the nearest entry of `task` to `embedding` (D,).
+
+        Raises:
+            ValueError: empty memory, or a task with no entry (names the known tasks).
+        """
+        if len(self) == 0:
+            raise ValueError(
+                "The affordance memory is empty: build it with `affordtraj-build-memory` from demonstrations."
+            )
+        if task not in self.tasks:
+            raise ValueError(f"Task {task!r} has no entry in the affordance memory; known tasks: {self.tasks}.")
+        rows = torch.nonzero(self.task_index == self.tasks.index(task)).reshape(-1)
+        query = torch.nn.functional.normalize(torch.as_tensor(embedding, dtype=torch.float32).reshape(-1), dim=0)
+        sims = self.embedding[rows] @ query
+        best = int(torch.argmax(sims))
+        return int(rows[best]), float(sims[best])
+
+    def state_dict(self) -> dict[str, Tensor]:
+        return {key: getattr(self, key).contiguous() for key in STATE_KEYS}
+
+    @classmethod
+    def from_state_dict(cls, tasks: list[str], encoder: str, state: dict[str, Tensor]) -> "AffordanceMemory":
+        missing = [k for k in STATE_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"affordance memory state lacks {missing}: the checkpoint is incomplete.")
+        return cls(tasks=list(tasks), encoder=encoder, **{k: state[k] for k in STATE_KEYS})
