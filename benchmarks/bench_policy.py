@@ -4,7 +4,8 @@ LeRobot's in-tree `diffusion` policy at the same U-Net size. Prints numbers; ass
     .venv/bin/python benchmarks/bench_policy.py [--repeats 5] [--device cpu]
 
 Feature sizes mimic the ManiSkill3 setup: 512-point clouds, state 16 (qpos 9 + TCP pose 7), action 4
-(pd_ee_delta_pos + gripper), H = 4. LeRobot's diffusion policy needs an image or an environment state;
+(pd_ee_delta_pos + gripper), H = 4. The `full` policy's training step includes the pose-trajectory
+model's loss and its chunk latency the pose model's 50-step DDIM (both models live in the policy). LeRobot's diffusion policy needs an image or an environment state;
 it gets a 64-dim environment state (the width of our point feature), so the comparison isolates
 what the affordtraj encoders (DP3 point encoder, MLPs, trajectory Transformer) add to the shared U-Net.
 Timings interleave the two policies in one run (this machine is noisy) and report medians.
@@ -20,12 +21,15 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 
 from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
+from lerobot_affordtraj.affordance.se3 import quat_canonical
 from lerobot_affordtraj.constants import (
     ACTION,
-    OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_OBJECT_POSE,
+    OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
+    OBS_TARGET_POSE,
 )
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
@@ -38,7 +42,9 @@ def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cp
         OBS_POINTCLOUD: PolicyFeature(FeatureType.STATE, (N_POINTS, 6)),
         OBS_STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),
         OBS_CONTACT_POINT: PolicyFeature(FeatureType.STATE, (3,)),
-        OBS_AFFORDANCE_TRAJECTORY: PolicyFeature(FeatureType.STATE, (H, 3)),
+        OBS_OBJECT_POSE: PolicyFeature(FeatureType.STATE, (7,)),
+        OBS_TARGET_POSE: PolicyFeature(FeatureType.STATE, (7,)),
+        OBS_OBJECT_POSE_TRAJECTORY: PolicyFeature(FeatureType.STATE, (H, 7)),
     }
     cfg.output_features = {ACTION: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
     return AffordTrajPolicy(cfg).to(device)
@@ -63,6 +69,11 @@ def diffusion_policy(down_dims, step_embed: int, device: str = "cpu") -> Diffusi
     return DiffusionPolicy(cfg).to(device)
 
 
+def random_poses(*shape) -> torch.Tensor:
+    q = quat_canonical(torch.nn.functional.normalize(torch.randn(*shape, 4), dim=-1))
+    return torch.cat([torch.rand(*shape, 3) * 2 - 1, q], dim=-1)
+
+
 def train_batch(kind: str, b: int, device: str) -> dict:
     batch = {
         OBS_STATE: torch.rand(b, 2, STATE_DIM) * 2 - 1,
@@ -72,7 +83,9 @@ def train_batch(kind: str, b: int, device: str) -> dict:
     if kind == "affordtraj":
         batch[OBS_POINTCLOUD] = torch.rand(b, 2, N_POINTS, 6) * 2 - 1
         batch[OBS_CONTACT_POINT] = torch.rand(b, 2, 3) * 2 - 1
-        batch[OBS_AFFORDANCE_TRAJECTORY] = torch.rand(b, 2, H, 3) * 2 - 1
+        batch[OBS_OBJECT_POSE] = random_poses(b, 2)
+        batch[OBS_TARGET_POSE] = random_poses(b, 2)
+        batch[OBS_OBJECT_POSE_TRAJECTORY] = random_poses(b, 2, H)
     else:
         batch["observation.environment_state"] = torch.rand(b, 2, ENV_DIM) * 2 - 1
     return {k: v.to(device) for k, v in batch.items()}

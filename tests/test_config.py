@@ -63,14 +63,23 @@ def test_cli_parses_preset_and_conditioning():
 
 
 def test_plugin_import_is_light_and_registers():
+    """The plugin adds no heavy module to what LeRobot's CLIs import anyway (lerobot itself may pull
+    transformers in when it is installed)."""
     code = (
-        "import sys, lerobot_policy_affordtraj\n"
+        "import sys\n"
+        "import lerobot.configs.policies, lerobot.processor, lerobot.optim\n"
+        "before = set(sys.modules)\n"
+        "import lerobot_policy_affordtraj\n"
         "from lerobot.configs.policies import PreTrainedConfig\n"
         "from lerobot.processor import ProcessorStepRegistry\n"
         "assert 'affordtraj' in PreTrainedConfig.get_known_choices()\n"
         "assert 'affordtraj_geometry_normalizer' in ProcessorStepRegistry.list()\n"
-        "heavy = [m for m in ('mani_skill', 'sapien', 'transformers', 'pyrealsense2', 'rtde_control', 'open3d',"
-        " 'lerobot_affordtraj.modeling_affordtraj') if m in sys.modules]\n"
+        "added = {m.split('.')[0] for m in set(sys.modules) - before}\n"
+        "heavy = added & {'mani_skill', 'sapien', 'transformers', 'pyrealsense2', 'rtde_control', 'open3d', 'cv2',"
+        " 'diffusers'}\n"
         "assert not heavy, heavy\n"
+        "assert 'lerobot_affordtraj.modeling_affordtraj' not in sys.modules\n"
+        "print(sorted(added))\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True)
+    out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True).stdout
+    assert "lerobot_affordtraj" in out

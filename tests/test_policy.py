@@ -22,28 +22,32 @@ def test_forward_and_backward_each_conditioning(synthetic_dataset, conditioning,
     assert all(g is not None for g in grads), "every parameter of the chosen conditioning must get a gradient"
     spec = CONDITIONING_MODES[conditioning]
     assert (policy.model.static_affordance_encoder is not None) == (spec.static_key is not None)
-    assert (policy.model.trajectory_encoder is not None) == (spec.trajectory_key is not None)
+    assert (policy.model.trajectory_encoder is not None) == (spec.trajectory is not None)
+    assert (policy.model.pose_model is not None) == (spec.trajectory is not None)
+    assert ("pose_loss" in info) == (spec.trajectory is not None)
 
 
-def test_training_reduces_loss(synthetic_dataset):
+def test_training_reduces_both_losses(synthetic_dataset):
     torch.manual_seed(0)
     policy, pre, _ = make_tiny_policy(synthetic_dataset)
     batch = pre(training_batch(synthetic_dataset, policy))
     opt = torch.optim.Adam(policy.parameters(), lr=3e-3)
 
-    def mean_loss():
+    def mean_losses():
         torch.manual_seed(123)
         with torch.no_grad():
-            return sum(policy.forward(batch)[0].item() for _ in range(8)) / 8
+            infos = [policy.forward(batch)[1] for _ in range(8)]
+        return {k: sum(i[k] for i in infos) / 8 for k in ("action_loss", "pose_loss")}
 
-    before = mean_loss()
+    before = mean_losses()
     for _ in range(60):
         opt.zero_grad()
         policy.forward(batch)[0].backward()
         opt.step()
-    after = mean_loss()
-    print(f"denoising loss before {before:.3f} after 60 steps {after:.3f}")
-    assert after < 0.7 * before
+    after = mean_losses()
+    print(f"losses before {before} after 60 steps {after}")
+    assert after["action_loss"] < 0.7 * before["action_loss"]
+    assert after["pose_loss"] < before["pose_loss"]  # learning the poses properly: test_pose_trajectory.py
 
 
 def test_select_action_chunks_16_predicted_8_executed(synthetic_dataset, monkeypatch):
@@ -129,3 +133,43 @@ def test_dataset_lacking_required_feature_names_key_and_fix(synthetic_dataset):
 def test_num_points_mismatch_names_fix(synthetic_dataset):
     with pytest.raises(ValueError, match=r"has 64 points but `policy\.num_points` is 512"):
         make_tiny_policy(synthetic_dataset, num_points=512)
+
+
+def test_affordance_trajectory_is_propagated_from_ground_truth_in_training(synthetic_dataset):
+    """Training: tau = T_{t+k} c~ from the dataset's future poses equals the dataset's own tau label."""
+    from lerobot_affordtraj.constants import OBS_AFFORDANCE_TRAJECTORY
+
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    batch = pre(training_batch(synthetic_dataset, policy))
+    policy.train()
+    torch.testing.assert_close(policy.model.trajectory(batch), batch[OBS_AFFORDANCE_TRAJECTORY][:, -1], atol=1e-5, rtol=0)
+
+
+def test_inference_trajectory_comes_from_the_pose_model_deterministically(synthetic_dataset, monkeypatch):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    batch = pre(training_batch(synthetic_dataset, policy))
+    calls = []
+    original = policy.model.pose_model.sample
+    monkeypatch.setattr(policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k))
+    policy.eval()
+    a, b = policy.model.trajectory(batch), policy.model.trajectory(batch)
+    assert len(calls) == 2 and torch.equal(a, b) and a.shape == (4, 4, 3)
+
+
+@pytest.mark.parametrize("source", ["noised", "predicted"])
+def test_training_on_noised_or_predicted_poses(synthetic_dataset, source, monkeypatch):
+    from lerobot_affordtraj.constants import OBS_AFFORDANCE_TRAJECTORY
+
+    policy, pre, _ = make_tiny_policy(synthetic_dataset, trajectory_training_source=source)
+    batch = pre(training_batch(synthetic_dataset, policy))
+    calls = []
+    original = policy.model.pose_model.sample
+    monkeypatch.setattr(policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k))
+    policy.train()
+    tau = policy.model.trajectory(batch)
+    gt = batch[OBS_AFFORDANCE_TRAJECTORY][:, -1]
+    assert not torch.allclose(tau, gt, atol=1e-4)
+    assert bool(calls) == (source == "predicted")
+    loss, _ = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss)

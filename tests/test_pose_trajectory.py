@@ -1,8 +1,5 @@
-"""Pose-trajectory diffusion: unit, sign-canonical outputs; deterministic DDIM; bad history rejected.
-
-(The learning test on constant-velocity data belongs to issue #3 and is not in yet: 600 steps at batch 64
-reach 15-33 mm at k=1..4, not yet better than holding the last pose.)
-"""
+"""Pose-trajectory diffusion: unit, sign-canonical outputs; deterministic DDIM; bad history rejected;
+learns constant-velocity motion."""
 
 import pytest
 import torch
@@ -61,3 +58,34 @@ def test_bad_history_raises():
     bad[0, 1, 3:] *= 2
     with pytest.raises(ValueError, match="non-unit quaternions"):
         model.sample(bad)
+
+
+def test_learns_constant_velocity_motion():
+    """600 steps at batch 64 on synthetic constant-velocity data (~1 min here); errors printed per k.
+
+    Stated error (measured here: translation 7.2 / 8.7 / 10.2 / 11.6 mm and rotation 1.4 / 2.0 / 2.3 /
+    2.9 deg at k = 1..4, against 9.7 / 19.5 / 29.2 / 38.9 mm and 2.8 / 5.7 / 8.5 / 11.3 deg for holding the
+    last pose): translation < 15 mm and rotation < 4 deg at every k, both better than holding the last pose.
+    """
+    torch.manual_seed(0)
+    g = torch.Generator().manual_seed(0)
+    model = small_model()
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    for _ in range(600):
+        history, future = constant_velocity_batch(64, g)
+        loss = model.compute_loss(history, future)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    history, future = constant_velocity_batch(256, torch.Generator().manual_seed(99))
+    pred = model.sample(history, generator=torch.Generator().manual_seed(0))
+    t_err = (pred[..., :3] - future[..., :3]).norm(dim=-1).mean(0)
+    dot = (pred[..., 3:] * future[..., 3:]).sum(-1).abs().clamp(max=1)
+    r_err = torch.rad2deg(2 * torch.acos(dot)).mean(0)
+    hold = (history[:, -1:, :3] - future[..., :3]).norm(dim=-1).mean(0)
+    hold_r = torch.rad2deg(2 * torch.acos((history[:, -1:, 3:] * future[..., 3:]).sum(-1).abs().clamp(max=1))).mean(0)
+    for k in range(4):
+        print(f"k={k + 1}: translation error {t_err[k] * 1000:.2f} mm (hold-last {hold[k] * 1000:.2f} mm), "
+              f"rotation error {r_err[k]:.2f} deg (hold-last {hold_r[k]:.2f} deg)")
+    assert (t_err < hold).all() and (t_err[1:] < 0.5 * hold[1:]).all(), t_err
+    assert t_err.max() < 0.015 and r_err.max() < 4.0 and (r_err < hold_r).all(), r_err

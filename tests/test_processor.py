@@ -7,6 +7,7 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot_affordtraj.constants import (
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
@@ -37,12 +38,32 @@ def test_geometry_shares_the_point_cloud_frame(synthetic_dataset):
     out = pre(obs)
     assert out[OBS_POINTCLOUD].shape == (1, 64, 6)
     torch.testing.assert_close(out[OBS_CONTACT_POINT][0], out[OBS_POINTCLOUD][0, 10, :3])
-    # Per-channel MIN_MAX of the cloud: every channel of the dataset cloud lands in [-1, 1].
+    # The dataset's clouds land in [-1, 1] (the widest axis spans it; one scale for x, y, z).
     assert out[OBS_POINTCLOUD].abs().max() <= 1 + 1e-5
     stats = synthetic_dataset.meta.stats[OBS_POINTCLOUD]
-    lo, hi = torch.as_tensor(stats["min"]), torch.as_tensor(stats["max"])
-    expected = 2 * (obs[OBS_AFFORDANCE_TRAJECTORY] - lo[:3]) / (hi[:3] - lo[:3]) - 1
-    torch.testing.assert_close(out[OBS_AFFORDANCE_TRAJECTORY][0], expected.float())
+    lo, hi = torch.as_tensor(stats["min"]).float(), torch.as_tensor(stats["max"]).float()
+    centre, scale = (lo[:3] + hi[:3]) / 2, (hi[:3] - lo[:3]).max() / 2
+    torch.testing.assert_close(out[OBS_AFFORDANCE_TRAJECTORY][0], (obs[OBS_AFFORDANCE_TRAJECTORY] - centre) / scale)
+    torch.testing.assert_close(out[OBS_POINTCLOUD][0, :, 3:], 2 * (obs[OBS_POINTCLOUD][:, 3:] - lo[3:]) / (hi[3:] - lo[3:]) - 1)
+
+
+def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
+    """Propagating the normalized contact through normalized poses = normalizing the metric result."""
+    from lerobot_affordtraj.affordance.se3 import pose_apply, pose_inverse, propagate
+
+    _, pre, _ = make_tiny_policy(synthetic_dataset)
+    obs = frame_observation(synthetic_dataset, 9)
+    out = pre(obs)
+
+    def tau(o, lead):
+        c_obj = pose_apply(pose_inverse(o[OBS_OBJECT_POSE]), o[OBS_CONTACT_POINT])
+        return propagate(o[OBS_OBJECT_POSE_TRAJECTORY], c_obj)
+
+    metric = tau(obs, 0)
+    torch.testing.assert_close(metric, obs[OBS_AFFORDANCE_TRAJECTORY], atol=1e-5, rtol=0)  # dataset is consistent
+    step = pre.steps[-1]
+    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}, 0), step._points(metric),
+                               atol=1e-5, rtol=0)
 
 
 def test_quaternions_pass_through_translations_scaled(synthetic_dataset):

@@ -7,12 +7,13 @@ from lerobot.configs.types import PolicyFeature
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from .constants import (
-    OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_OBJECT_CENTER,
+    OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
+    OBS_TARGET_POSE,
     POINT_DIM,
     POLICY_TYPE,
     POSE_DIM,
@@ -26,33 +27,40 @@ PRESETS: dict[str, dict] = {
 }
 
 
+TRAJECTORY_SOURCES = ("ground_truth", "noised", "predicted")
+
+
 @dataclass(frozen=True)
 class ConditioningSpec:
     """What one conditioning mode feeds the action U-Net besides the point cloud and the state.
 
     Attributes:
         static_key: (3,) point encoded by the static-affordance MLP, or None.
-        trajectory_key: (H, D) sequence encoded by the trajectory Transformer, or None.
-        trajectory_dim: D, the last dimension of `trajectory_key` (3 for points, 7 for poses).
+        trajectory: None; "pose" for the future object poses T_{t+1..t+H} (H, 7); "affordance" for
+            the propagated contact point tau = [T_{t+k} c~] (H, 3). Both come from the pose-trajectory
+            model at inference and from the dataset's future poses in training.
     """
 
     static_key: str | None
-    trajectory_key: str | None
-    trajectory_dim: int = 0
+    trajectory: str | None = None
+
+    @property
+    def trajectory_dim(self) -> int:
+        return {None: 0, "pose": POSE_DIM, "affordance": 3}[self.trajectory]
 
 
 #: The paper's baselines and ablations as configurations of one policy.
 CONDITIONING_MODES: dict[str, ConditioningSpec] = {
     # DP3: point cloud + state only.
-    "dp3": ConditioningSpec(None, None),
+    "dp3": ConditioningSpec(None),
     # +Center: the object centre point through the static-affordance MLP.
-    "center": ConditioningSpec(OBS_OBJECT_CENTER, None),
-    # +Contact (AffordDP's static contact, no trajectory): the semantic contact point.
-    "contact": ConditioningSpec(OBS_CONTACT_POINT, None),
-    # +Traj (SPOT-style): future object poses through the trajectory Transformer, no contact semantics.
-    "traj": ConditioningSpec(None, OBS_OBJECT_POSE_TRAJECTORY, POSE_DIM),
-    # AffordTrajDP: anchor contact point c and the propagated affordance trajectory tau.
-    "full": ConditioningSpec(OBS_CONTACT_POINT, OBS_AFFORDANCE_TRAJECTORY, 3),
+    "center": ConditioningSpec(OBS_OBJECT_CENTER),
+    # +Contact (static contact, as in AffordDP without its replayed trajectory): the contact point.
+    "contact": ConditioningSpec(OBS_CONTACT_POINT),
+    # +Traj (SPOT-style): predicted future object poses through the trajectory Transformer.
+    "traj": ConditioningSpec(None, "pose"),
+    # AffordTrajDP: anchor contact point c and its propagation tau through the predicted poses.
+    "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance"),
 }
 
 
@@ -69,7 +77,8 @@ class AffordTrajConfig(PreTrainedConfig):
         - "observation.pointcloud" (N, 6) [x y z r g b] is required.
         - "observation.state" (S,) is required.
         - Depending on `conditioning`: "observation.contact_point" (3,), "observation.object_center"
-          (3,), "observation.affordance_trajectory" (H, 3), "observation.object_pose_trajectory" (H, 7).
+          (3,); for "traj" and "full" also "observation.object_pose" (7,), "observation.target_pose"
+          (7,) and, in training, "observation.object_pose_trajectory" (H, 7) (ground-truth future poses).
         Other `observation.*` features of the dataset are ignored by the model.
     Output: "action" (A,).
 
@@ -105,6 +114,20 @@ class AffordTrajConfig(PreTrainedConfig):
         trajectory_num_heads: Number of attention heads.
         trajectory_ff_dim: Feed-forward width of each Transformer layer.
         trajectory_dropout: Dropout inside the Transformer.
+        trajectory_training_source: Where the training-time trajectory comes from: "ground_truth"
+            (the dataset's future poses), "noised" (those plus Gaussian noise, to make the action model
+            robust to pose-prediction errors) or "predicted" (sampled from the pose model being trained,
+            as at inference; slow: a 50-step DDIM per batch).
+        trajectory_noise_translation: Std of the translation noise of "noised", in normalized units.
+        trajectory_noise_rotation_deg: Std of the rotation noise (degrees, random axis) of "noised".
+        pose_down_dims: Channel widths of the pose-trajectory U-Net.
+        pose_step_embed_dim: Step-embedding width of the pose-trajectory U-Net.
+        pose_num_inference_steps: DDIM steps of the pose-trajectory model.
+        pose_translation_scale: Normalized-unit translation mapped to 1 inside the pose model.
+        pose_loss_weight: Weight of the pose-trajectory loss added to the action loss (both models
+            train in the same `lerobot-train` run).
+        pose_noise_seed: Seed of the pose model's initial DDIM noise at inference (DDIM is
+            deterministic given the noise, so tau is a deterministic function of the history).
         down_dims: Channel widths of the action U-Net stages (None: from `preset`).
         kernel_size: Convolution kernel size of the U-Net.
         n_groups: GroupNorm groups in the U-Net blocks.
@@ -165,6 +188,17 @@ class AffordTrajConfig(PreTrainedConfig):
     trajectory_num_heads: int = 2
     trajectory_ff_dim: int = 256
     trajectory_dropout: float = 0.1
+    trajectory_training_source: str = "ground_truth"
+    trajectory_noise_translation: float = 0.01
+    trajectory_noise_rotation_deg: float = 2.0
+
+    # Pose-trajectory diffusion model ("traj" and "full").
+    pose_down_dims: tuple[int, ...] = (64, 128, 256)
+    pose_step_embed_dim: int = 64
+    pose_num_inference_steps: int = 50
+    pose_translation_scale: float = 0.05
+    pose_loss_weight: float = 1.0
+    pose_noise_seed: int = 0
 
     # Action U-Net.
     down_dims: tuple[int, ...] | None = None
@@ -224,6 +258,19 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(
                 f"`num_inference_steps` ({self.num_inference_steps}) must be in [1, num_train_timesteps]."
             )
+        if self.trajectory_training_source not in TRAJECTORY_SOURCES:
+            raise ValueError(
+                f"`trajectory_training_source` must be one of {TRAJECTORY_SOURCES}, "
+                f"got {self.trajectory_training_source!r}."
+            )
+        if self.conditioning_spec.trajectory is not None:
+            if self.n_obs_steps < 2:
+                raise ValueError("conditioning with a trajectory needs n_obs_steps >= 2 (the pose history).")
+            if self.affordance_horizon % (2 ** (len(self.pose_down_dims) - 1)) != 0:
+                raise ValueError(
+                    f"`affordance_horizon` ({self.affordance_horizon}) must be a multiple of "
+                    f"2 ** (len(pose_down_dims) - 1) = {2 ** (len(self.pose_down_dims) - 1)}."
+                )
         if self.trajectory_d_model % self.trajectory_num_heads != 0:
             raise ValueError("`trajectory_d_model` must be divisible by `trajectory_num_heads`.")
 
@@ -235,14 +282,21 @@ class AffordTrajConfig(PreTrainedConfig):
     def pointcloud_feature(self) -> PolicyFeature | None:
         return (self.input_features or {}).get(OBS_POINTCLOUD)
 
-    def required_inputs(self) -> dict[str, tuple[int, ...]]:
-        """Input keys the model reads, with the shape each must have (None entries: any size)."""
+    def required_inputs(self, training: bool = False) -> dict[str, tuple[int, ...]]:
+        """Input keys the model reads, with the shape each must have (None entries: any size).
+
+        Args:
+            training: include the keys only training reads (ground-truth future poses).
+        """
         spec = self.conditioning_spec
         required: dict[str, tuple] = {OBS_POINTCLOUD: (self.num_points, POINT_DIM), OBS_STATE: (None,)}
         if spec.static_key is not None:
             required[spec.static_key] = (3,)
-        if spec.trajectory_key is not None:
-            required[spec.trajectory_key] = (self.affordance_horizon, spec.trajectory_dim)
+        if spec.trajectory is not None:
+            required[OBS_OBJECT_POSE] = (POSE_DIM,)
+            required[OBS_TARGET_POSE] = (POSE_DIM,)
+            if training:
+                required[OBS_OBJECT_POSE_TRAJECTORY] = (self.affordance_horizon, POSE_DIM)
         return required
 
     def get_optimizer_preset(self) -> AdamConfig:
@@ -269,7 +323,7 @@ class AffordTrajConfig(PreTrainedConfig):
                     f"`policy.num_points` is {self.num_points}. Remove --policy.num_points to take the "
                     "dataset's value, or regenerate the dataset with that many points."
                 )
-        for key, expected in self.required_inputs().items():
+        for key, expected in self.required_inputs(training=True).items():
             ft = features.get(key)
             if ft is None:
                 raise ValueError(

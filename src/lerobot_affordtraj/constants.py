@@ -22,12 +22,16 @@ OBS_STATE = OBS_STATE
 OBS_CONTACT_POINT = "observation.contact_point"
 #: (3,) centre of the target object, point-cloud frame (+Center baseline).
 OBS_OBJECT_CENTER = "observation.object_center"
-#: (H, 3) dynamic affordance trajectory tau = [T_{t+k} c~], k = 1..H, point-cloud frame (full).
+#: (H, 3) dynamic affordance trajectory tau = [T_{t+k} c~], k = 1..H, point-cloud frame. The policy
+#: computes it itself (from the pose model at inference); datasets may carry it as a label.
 OBS_AFFORDANCE_TRAJECTORY = "observation.affordance_trajectory"
-#: (H, 7) future object poses T_{t+k}, k = 1..H, point-cloud frame (+Traj / SPOT-style baseline).
+#: (H, 7) ground-truth future object poses T_{t+k}, k = 1..H, point-cloud frame (training only).
 OBS_OBJECT_POSE_TRAJECTORY = "observation.object_pose_trajectory"
-#: (7,) current object pose, point-cloud frame.
+#: (7,) current pose of the manipulated (source) object, point-cloud frame.
 OBS_OBJECT_POSE = "observation.object_pose"
+#: (7,) pose of the target-object frame, point-cloud frame (eq:src_in_tgt). Single-object tasks: the
+#: object's pose at the episode's first frame; two-object tasks: the target object's current pose.
+OBS_TARGET_POSE = "observation.target_pose"
 
 ACTION = ACTION
 
@@ -37,4 +41,4 @@ POINT_DIM = 6
 #: Keys whose last dimension is an xyz point in the point-cloud frame.
 POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY)
 #: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
-POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE)
+POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE)

@@ -13,9 +13,19 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from torch import Tensor, nn
 
+from .affordance.se3 import pose_apply, pose_compose, pose_in_frame, pose_inverse, propagate, quat_canonical, quat_mul
 from .configuration_affordtraj import AffordTrajConfig
-from .constants import ACTION, OBS_POINTCLOUD, OBS_STATE
+from .constants import (
+    ACTION,
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_POSE,
+    OBS_OBJECT_POSE_TRAJECTORY,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+    OBS_TARGET_POSE,
+)
 from .nn.encoders import AffordTrajPointCloudEncoder, AffordTrajTrajectoryEncoder, make_mlp
+from .nn.pose_trajectory import PoseTrajectoryDiffusion
 from .nn.unet import UnetSpec, make_conditional_unet
 
 
@@ -107,8 +117,8 @@ class AffordTrajPolicy(PreTrainedPolicy):
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Training loss on a batch with time dims: obs (B, n_obs_steps, ...), action (B, horizon, A)."""
         check_inputs(self.config, batch, time_dim=True)
-        loss = self.model.compute_loss(batch)
-        return loss, {"loss": loss.item()}
+        loss, info = self.model.compute_loss(batch)
+        return loss, {"loss": loss.item(), **info}
 
 
 def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: bool) -> None:
@@ -119,7 +129,7 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
     """
     lead = 2 if time_dim else 1
     lead_text = "(B, n_obs_steps, " if time_dim else "(B, "
-    for key, expected in config.required_inputs().items():
+    for key, expected in config.required_inputs(training=time_dim).items():
         if key not in batch:
             raise ValueError(
                 f"The `affordtraj` policy (conditioning={config.conditioning!r}) needs '{key}' in its input, "
@@ -176,7 +186,23 @@ class AffordTrajModel(nn.Module):
             per_step += config.static_affordance_feature_dim
 
         self.trajectory_encoder = None
-        if spec.trajectory_key is not None:
+        self.pose_model = None
+        traj_dim = 0
+        if spec.trajectory is not None:
+            self.pose_model = PoseTrajectoryDiffusion(
+                history=config.n_obs_steps,
+                horizon=config.affordance_horizon,
+                down_dims=tuple(config.pose_down_dims),
+                step_embed_dim=config.pose_step_embed_dim,
+                kernel_size=config.kernel_size,
+                n_groups=config.n_groups,
+                num_train_timesteps=config.num_train_timesteps,
+                num_inference_steps=config.pose_num_inference_steps,
+                beta_schedule=config.beta_schedule,
+                beta_start=config.beta_start,
+                beta_end=config.beta_end,
+                translation_scale=config.pose_translation_scale,
+            )
             self.trajectory_encoder = AffordTrajTrajectoryEncoder(
                 in_dim=spec.trajectory_dim,
                 length=config.affordance_horizon,
@@ -186,9 +212,10 @@ class AffordTrajModel(nn.Module):
                 ff_dim=config.trajectory_ff_dim,
                 dropout=config.trajectory_dropout,
             )
-            per_step += config.trajectory_d_model
+            traj_dim = config.trajectory_d_model
 
-        self.global_cond_dim = per_step * config.n_obs_steps
+        # Per-step features for each observation step, plus one trajectory feature for the current step.
+        self.global_cond_dim = per_step * config.n_obs_steps + traj_dim
         self.unet = make_conditional_unet(
             UnetSpec(
                 input_dim=action_dim,
@@ -206,8 +233,9 @@ class AffordTrajModel(nn.Module):
         """Global conditioning (B, global_cond_dim) from normalized observations with time dims.
 
         Args:
-            batch: "observation.pointcloud" (B, T, N, 6), "observation.state" (B, T, S), and per
-                conditioning "…contact_point"/"…object_center" (B, T, 3), trajectories (B, T, H, D).
+            batch: "observation.pointcloud" (B, T, N, 6), "observation.state" (B, T, S), per
+                conditioning "…contact_point"/"…object_center" (B, T, 3), "…object_pose" and
+                "…target_pose" (B, T, 7), in training "…object_pose_trajectory" (B, T, H, 7).
         """
         spec = self.config.conditioning_spec
         points = batch[OBS_POINTCLOUD]
@@ -220,10 +248,44 @@ class AffordTrajModel(nn.Module):
         ]
         if self.static_affordance_encoder is not None:
             features.append(self.static_affordance_encoder(batch[spec.static_key].flatten(0, 1)))
-        if self.trajectory_encoder is not None:
-            features.append(self.trajectory_encoder(batch[spec.trajectory_key].flatten(0, 1)))
         # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
-        return torch.cat(features, dim=-1).reshape(b, -1)
+        cond = torch.cat(features, dim=-1).reshape(b, -1)
+        if self.trajectory_encoder is not None:
+            cond = torch.cat([cond, self.trajectory_encoder(self.trajectory(batch))], dim=-1)
+        return cond
+
+    def pose_history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """(frame (B, 7), history (B, T, 7)): the target frame now and the object poses in it (eq:src_in_tgt)."""
+        frame = batch[OBS_TARGET_POSE][:, -1]
+        return frame, pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE])
+
+    def future_poses(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, H, 7) future object poses T_{t+1..t+H} in the point-cloud frame.
+
+        From the pose model in eval mode; in training from the dataset's ground truth, noised or
+        predicted as `config.trajectory_training_source` says.
+        """
+        source = self.config.trajectory_training_source if self.training else "predicted"
+        if source == "predicted":
+            frame, history = self.pose_history(batch)
+            gen = torch.Generator(device="cpu").manual_seed(self.config.pose_noise_seed)
+            noise = torch.randn((history.shape[0], self.config.affordance_horizon, 7), generator=gen)
+            return pose_compose(frame.unsqueeze(1), self.pose_model.sample(history, noise=noise))
+        future = batch[OBS_OBJECT_POSE_TRAJECTORY][:, -1]
+        if source == "noised":
+            future = perturb_poses(
+                future, self.config.trajectory_noise_translation, self.config.trajectory_noise_rotation_deg
+            )
+        return future
+
+    def trajectory(self, batch: dict[str, Tensor]) -> Tensor:
+        """The trajectory the trajectory encoder sees: poses (B, H, 7) or tau (B, H, 3)."""
+        future = self.future_poses(batch)
+        if self.config.conditioning_spec.trajectory == "pose":
+            return future
+        # The contact point is fixed on the object: carry it from the current pose to each future one.
+        contact_in_object = pose_apply(pose_inverse(batch[OBS_OBJECT_POSE][:, -1]), batch[OBS_CONTACT_POINT][:, -1])
+        return propagate(future, contact_in_object)
 
     def conditional_sample(
         self, global_cond: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None
@@ -250,8 +312,9 @@ class AffordTrajModel(nn.Module):
         start = self.config.n_obs_steps - 1
         return actions[:, start : start + self.config.n_action_steps]
 
-    def compute_loss(self, batch: dict[str, Tensor]) -> Tensor:
-        """Denoising loss: MSE to the noise ("epsilon") or to the clean actions ("sample").
+    def compute_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
+        """Denoising loss: MSE to the noise ("epsilon") or to the clean actions ("sample"), plus the
+        weighted pose-trajectory loss (eq:traj_loss) when the conditioning uses a trajectory.
 
         Args:
             batch: observations (B, n_obs_steps, ...), "action" (B, horizon, A) and, if padding is
@@ -275,4 +338,21 @@ class AffordTrajModel(nn.Module):
             if "action_is_pad" not in batch:
                 raise ValueError("`do_mask_loss_for_padding` needs 'action_is_pad' in the batch.")
             loss = loss * (~batch["action_is_pad"]).unsqueeze(-1)
-        return loss.mean()
+        action_loss = loss.mean()
+        info = {"action_loss": action_loss.item()}
+        if self.pose_model is None:
+            return action_loss, info
+        frame, history = self.pose_history(batch)
+        future = pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE_TRAJECTORY][:, -1])
+        pose_loss = self.pose_model.compute_loss(history, future)
+        info["pose_loss"] = pose_loss.item()
+        return action_loss + self.config.pose_loss_weight * pose_loss, info
+
+
+def perturb_poses(poses: Tensor, translation_std: float, rotation_std_deg: float) -> Tensor:
+    """Poses (..., 7) with Gaussian translation noise and a random-axis rotation of Gaussian angle."""
+    t = poses[..., :3] + translation_std * torch.randn_like(poses[..., :3])
+    axis = nn.functional.normalize(torch.randn_like(poses[..., :3]), dim=-1)
+    angle = torch.deg2rad(torch.tensor(rotation_std_deg)) * torch.randn_like(poses[..., :1])
+    dq = torch.cat([torch.cos(angle / 2), axis * torch.sin(angle / 2)], dim=-1)
+    return torch.cat([t, quat_canonical(quat_mul(dq, poses[..., 3:]))], dim=-1)

@@ -10,9 +10,12 @@ The contact point, the object centre and the affordance trajectory are points in
 frame; the policy must see them in the *same* normalized coordinates as the cloud, so that "the
 contact point lies on this part of the cloud" survives normalization. MIN_MAX-ing each key with its
 own stats (what LeRobot's normalizer would do) gives every key a different scale and offset. So all
-xyz quantities are scaled per axis with the point cloud's x/y/z min/max, rgb with its own min/max,
-and the translation part of 7-D poses likewise; quaternions are left as they are (already unit-norm
-in [-1, 1]; scaling them per component would break the unit-norm constraint). The bounds are taken
+xyz quantities go through one similarity transform taken from the point cloud's stats: centred per
+axis on the middle of the cloud's x/y/z range, divided by one scale (half the largest axis range), so
+the cloud lies in [-1, 1]. One scale for the three axes (not MIN_MAX per axis) keeps rigid motions
+rigid: the translation of a pose is normalized like a point and its quaternion is left as it is, and
+then composing, inverting and applying the normalized poses (propagation, eq:src_in_tgt) gives
+exactly the normalized result of doing it in metres. rgb is MIN_MAX-ed per channel. The bounds are taken
 once from the dataset stats and saved in the step's safetensors, so fine-tuning on a new dataset
 keeps the coordinates the network learned in (LeRobot's train script overrides only the standard
 normalizer's stats).
@@ -79,6 +82,15 @@ class AffordTrajGeometryNormalizerStep(ObservationProcessorStep):
         rng = (hi.to(device=x.device, dtype=x.dtype) - lo).clamp_min(self.eps)
         return 2 * (x - lo) / rng - 1
 
+    def xyz_centre_and_scale(self) -> tuple[Tensor, Tensor]:
+        """The similarity normalizing xyz: x_norm = (x - centre) / scale (scale: one scalar)."""
+        lo, hi = self.cloud_min[:3], self.cloud_max[:3]
+        return (lo + hi) / 2, ((hi - lo).max() / 2).clamp_min(self.eps)
+
+    def _points(self, x: Tensor) -> Tensor:
+        centre, scale = self.xyz_centre_and_scale()
+        return (x - centre.to(device=x.device, dtype=x.dtype)) / scale.to(device=x.device, dtype=x.dtype)
+
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         present = [k for k in self.feature_shapes if k in observation]
         if not present:
@@ -89,18 +101,15 @@ class AffordTrajGeometryNormalizerStep(ObservationProcessorStep):
                 "dataset stats (make_pre_post_processors(config, dataset_stats=dataset.meta.stats)) or load "
                 "them from a checkpoint (pretrained_path=...)."
             )
-        xyz_lo, xyz_hi = self.cloud_min[:3], self.cloud_max[:3]
         out = dict(observation)
         for key in present:
             x = torch.as_tensor(out[key])
             if x.ndim == len(self.feature_shapes[key]):
                 x = x.unsqueeze(0)
             if key == OBS_POINTCLOUD:
-                x = self._scale(x, self.cloud_min, self.cloud_max)
-            elif key in POSE_KEYS:
-                x = torch.cat([self._scale(x[..., :3], xyz_lo, xyz_hi), x[..., 3:]], dim=-1)
-            else:
-                x = self._scale(x, xyz_lo, xyz_hi)
+                x = torch.cat([self._points(x[..., :3]), self._scale(x[..., 3:], self.cloud_min[3:], self.cloud_max[3:])], -1)
+            else:  # points, or poses whose translation is normalized like a point
+                x = torch.cat([self._points(x[..., :3]), x[..., 3:]], dim=-1)
             out[key] = x
         return out
 

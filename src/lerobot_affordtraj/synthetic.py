@@ -21,6 +21,7 @@ from .constants import (
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
+    OBS_TARGET_POSE,
     POINT_DIM,
     POSE_DIM,
 )
@@ -29,6 +30,7 @@ from .pointcloud import prepare_point_cloud
 SYNTHETIC_TASK = "reach the contact point on the sliding box"
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "gripper"]
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
+POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 
 
 def synthetic_features(num_points: int, horizon: int) -> dict:
@@ -38,7 +40,8 @@ def synthetic_features(num_points: int, horizon: int) -> dict:
         OBS_STATE: {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": STATE_NAMES},
         OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
         OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": ["x", "y", "z", "qw", "qx", "qy", "qz"]},
+        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": POSE_NAMES},
+        OBS_TARGET_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": POSE_NAMES},
         OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
         OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, POSE_DIM), "names": None},
         ACTION: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": ACTION_NAMES},
@@ -96,6 +99,8 @@ def synthetic_episode(rng: np.random.Generator, length: int, num_points: int, ho
                 OBS_CONTACT_POINT: contacts[t].astype(np.float32),
                 OBS_OBJECT_CENTER: centres[t].astype(np.float32),
                 OBS_OBJECT_POSE: poses[t].astype(np.float32),
+                # Single-object task: the target frame is the object's pose at the first frame.
+                OBS_TARGET_POSE: poses[0].astype(np.float32),
                 OBS_AFFORDANCE_TRAJECTORY: contacts[t + 1 : t + 1 + horizon].astype(np.float32),
                 OBS_OBJECT_POSE_TRAJECTORY: poses[t + 1 : t + 1 + horizon].astype(np.float32),
                 ACTION: np.append(delta, gripper).astype(np.float32),

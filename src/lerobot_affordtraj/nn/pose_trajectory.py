@@ -14,7 +14,7 @@ metres away (measured: 130-170 mm errors at k = 1..4 without the clip, 15-33 mm 
 import torch
 from torch import Tensor, nn
 
-from ..affordance.se3 import quat_canonical, quat_normalize
+from ..affordance.se3 import quat_canonical, quat_conjugate, quat_mul, quat_normalize
 from .unet import UnetSpec, make_conditional_unet
 
 
@@ -26,9 +26,12 @@ class PoseTrajectoryDiffusion(nn.Module):
         horizon: H, number of predicted future poses (paper: 4).
         down_dims, step_embed_dim, kernel_size, n_groups: U-Net sizes.
         num_train_timesteps, num_inference_steps, beta_schedule, beta_start, beta_end: diffusion schedule.
-        translation_scale: Metres mapped to 1 before diffusion. Translations (of the history and of
-            the future) are taken relative to the last observed position, so the model diffuses the
-            motion ahead rather than the absolute layout; the quaternion part is already O(1).
+        translation_scale: Translation mapped to 1 inside the model (in the units of the poses).
+        rotation_scale: sin(half-angle) of a rotation increment mapped to 1 inside the model.
+        The diffused variable is the motion ahead: for each future pose, the translation increment
+        t_k - t_last and the rotation increment q_k * q_last^-1 from the last observed pose, scaled
+        by these two numbers. The condition is the history itself (where the object is in the target
+        frame) and the last increment of the history (its velocity).
         renormalize_every_step: Renormalise + canonicalise q after each DDIM step (the paper); the
             final sample is always renormalised.
     """
@@ -47,6 +50,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         beta_start: float = 1e-4,
         beta_end: float = 0.02,
         translation_scale: float = 0.1,
+        rotation_scale: float = 0.1,
         renormalize_every_step: bool = True,
     ):
         super().__init__()
@@ -58,8 +62,9 @@ class PoseTrajectoryDiffusion(nn.Module):
         self.num_inference_steps = num_inference_steps
         self.renormalize_every_step = renormalize_every_step
         self.register_buffer("translation_scale", torch.tensor(float(translation_scale)))
+        self.register_buffer("rotation_scale", torch.tensor(float(rotation_scale)))
         self.unet = make_conditional_unet(
-            UnetSpec(7, tuple(down_dims), kernel_size, n_groups, step_embed_dim), global_cond_dim=history * 7
+            UnetSpec(7, tuple(down_dims), kernel_size, n_groups, step_embed_dim), global_cond_dim=(history + 1) * 7
         )
         self.scheduler = DDIMScheduler(
             num_train_timesteps=num_train_timesteps,
@@ -71,19 +76,31 @@ class PoseTrajectoryDiffusion(nn.Module):
             prediction_type="epsilon",
         )
 
-    def _to_model(self, poses: Tensor, origin: Tensor) -> Tensor:
-        """Translations relative to the last observed position `origin` (B, 3), scaled; q canonical."""
-        q = quat_canonical(quat_normalize(poses[..., 3:]))
-        return torch.cat([(poses[..., :3] - origin.unsqueeze(1)) / self.translation_scale, q], dim=-1)
+    def _increments(self, poses: Tensor, last: Tensor) -> Tensor:
+        """(B, K, 7) poses -> scaled increments from `last` (B, 7): [dt / s_t, dq_w, dq_xyz / s_r]."""
+        dt = (poses[..., :3] - last[:, None, :3]) / self.translation_scale
+        dq = quat_canonical(quat_mul(quat_normalize(poses[..., 3:]), quat_conjugate(last[:, None, 3:])))
+        return torch.cat([dt, dq[..., :1], dq[..., 1:] / self.rotation_scale], dim=-1)
 
-    def _from_model(self, x: Tensor, origin: Tensor) -> Tensor:
-        return torch.cat([x[..., :3] * self.translation_scale + origin.unsqueeze(1), x[..., 3:]], dim=-1)
+    def _from_increments(self, x: Tensor, last: Tensor) -> Tensor:
+        dq = self._unit_increment(x)
+        q = quat_canonical(quat_mul(dq, last[:, None, 3:].expand_as(dq)))
+        return torch.cat([x[..., :3] * self.translation_scale + last[:, None, :3], q], dim=-1)
 
-    @staticmethod
-    def _fix_quaternions(x: Tensor) -> Tensor:
-        q = x[..., 3:]
-        q = q / q.norm(dim=-1, keepdim=True).clamp_min(1e-8)
-        return torch.cat([x[..., :3], quat_canonical(q)], dim=-1)
+    def _unit_increment(self, x: Tensor) -> Tensor:
+        dq = torch.cat([x[..., 3:4], x[..., 4:] * self.rotation_scale], dim=-1)
+        return quat_canonical(dq / dq.norm(dim=-1, keepdim=True).clamp_min(1e-8))
+
+    def _fix_quaternions(self, x: Tensor) -> Tensor:
+        """Renormalise and sign-canonicalise the rotation increment inside a (scaled) sample."""
+        dq = self._unit_increment(x)
+        return torch.cat([x[..., :3], dq[..., :1], dq[..., 1:] / self.rotation_scale], dim=-1)
+
+    def _condition(self, history: Tensor) -> Tensor:
+        last = history[:, -1]
+        absolute = torch.cat([history[..., :3] / self.translation_scale, quat_canonical(history[..., 3:])], dim=-1)
+        velocity = self._increments(history[:, -1:], history[:, -2])  # last step's increment
+        return torch.cat([absolute.flatten(1), velocity.flatten(1)], dim=-1), last
 
     def _check_history(self, history: Tensor) -> None:
         if history.ndim != 3 or history.shape[1:] != (self.history, 7):
@@ -100,9 +117,8 @@ class PoseTrajectoryDiffusion(nn.Module):
     def compute_loss(self, history: Tensor, future: Tensor) -> Tensor:
         """eq:traj_loss, MSE between the injected and the predicted noise. history (B, h, 7), future (B, H, 7)."""
         self._check_history(history)
-        origin = history[:, -1, :3]
-        x0 = self._to_model(future, origin)
-        cond = self._to_model(history, origin).flatten(1)
+        cond, last = self._condition(history)
+        x0 = self._increments(future, last)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (x0.shape[0],), device=x0.device)
         pred = self.unet(self.scheduler.add_noise(x0, noise, t), t, global_cond=cond)
@@ -112,8 +128,7 @@ class PoseTrajectoryDiffusion(nn.Module):
     def sample(self, history: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None) -> Tensor:
         """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM."""
         self._check_history(history)
-        origin = history[:, -1, :3]
-        cond = self._to_model(history, origin).flatten(1)
+        cond, last = self._condition(history)
         shape = (history.shape[0], self.horizon, 7)
         x = noise if noise is not None else torch.randn(shape, generator=generator, dtype=cond.dtype)
         x = x.to(device=cond.device, dtype=cond.dtype)
@@ -123,4 +138,4 @@ class PoseTrajectoryDiffusion(nn.Module):
             x = self.scheduler.step(self.unet(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
             if self.renormalize_every_step:
                 x = self._fix_quaternions(x)
-        return self._from_model(self._fix_quaternions(x), origin)
+        return self._from_increments(x, last)
