@@ -55,14 +55,14 @@ def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
     obs = frame_observation(synthetic_dataset, 9)
     out = pre(obs)
 
-    def tau(o, lead):
+    def tau(o):
         c_obj = pose_apply(pose_inverse(o[OBS_OBJECT_POSE]), o[OBS_CONTACT_POINT])
         return propagate(o[OBS_OBJECT_POSE_TRAJECTORY], c_obj)
 
-    metric = tau(obs, 0)
+    metric = tau(obs)
     torch.testing.assert_close(metric, obs[OBS_AFFORDANCE_TRAJECTORY], atol=1e-5, rtol=0)  # dataset is consistent
     step = pre.steps[-1]
-    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}, 0), step._points(metric),
+    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}), step._points(metric),
                                atol=1e-5, rtol=0)
 
 

@@ -10,7 +10,6 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from .constants import POINT_DIM
 
 logger = logging.getLogger(__name__)
 
@@ -59,7 +58,8 @@ def prepare_point_cloud(
     keep_segmentation_ids: Sequence[int] | None = None,
     seed: int = 0,
 ) -> np.ndarray:
-    """Turn a raw cloud into the policy's fixed-size (num_points, 6) [x y z r g b] float32 cloud.
+    """Turn a raw cloud into the policy's fixed-size (num_points, 6) [x y z r g b] float32 cloud
+    (6 = `constants.POINT_DIM`).
 
     Args:
         xyz: (M, 3) points (any leading shape is flattened), in the frame the policy works in.
@@ -76,9 +76,10 @@ def prepare_point_cloud(
     Raises:
         ValueError: on wrong shapes, or when no valid point remains (naming which filter removed them).
     """
-    xyz = np.asarray(xyz, dtype=np.float32).reshape(-1, 3) if np.asarray(xyz).shape[-1] == 3 else None
-    if xyz is None:
+    xyz = np.asarray(xyz, dtype=np.float32)
+    if xyz.shape[-1] != 3:
         raise ValueError("prepare_point_cloud: `xyz` must have a last dimension of 3.")
+    xyz = xyz.reshape(-1, 3)
     m = xyz.shape[0]
     if rgb is None:
         colours = np.zeros((m, 3), dtype=np.float32)
@@ -135,6 +136,4 @@ def prepare_point_cloud(
         rng = np.random.default_rng(seed)
         extra = rng.integers(0, idx.size, size=num_points - idx.size)
         chosen = np.concatenate([np.arange(idx.size), extra])
-    out = points[chosen].astype(np.float32)
-    assert out.shape == (num_points, POINT_DIM)
-    return out
+    return points[chosen].astype(np.float32)
