@@ -2,13 +2,15 @@
 
 Poses are 7-vectors [t; q] (wxyz) in the target-object frame (eq:src_in_tgt). The denoiser is the
 same FiLM 1D U-Net as the action model (widths [64, 128, 256], 64-dim step embedding, kernel 5,
-8 groups), conditioned on the flattened history. Squared-cosine schedule with 100 training steps,
+8 groups), diffusing the motion ahead (translation and rotation increments from the last observed
+pose), conditioned on the history and its last increment. Squared-cosine schedule with 100 training steps,
 DDIM with 50 steps at inference; the quaternion part is renormalised and sign-canonicalised after
 every denoising step (q and -q are one rotation; targets are canonicalised the same way), and DDIM
 with eta = 0 makes a sample a deterministic function of the history and the initial noise.
 The predicted clean sample is clipped to +-3 (normalized units) at each DDIM step: without it the
 x0 estimate at the noisiest steps (alpha_bar ~ 0) explodes and an under-trained model samples poses
-metres away (measured: 130-170 mm errors at k = 1..4 without the clip, 15-33 mm with it, same model).
+metres away (measured with an earlier absolute-pose parameterization: 130-170 mm errors at k = 1..4
+without the clip, 15-33 mm with it, same model).
 """
 
 import torch
