@@ -2,10 +2,13 @@
 
     .venv/bin/python benchmarks/bench_affordance.py [--repeats 10]
 
-Stages: retrieval (once per episode: colour/shape embedding of a 128x128 crop + nearest neighbour in a
+Stages: the real `affordtraj_anchor` step at an episode start (perception: retrieval + SIFT transfer on
+the synthetic 192x192 RGB-D view) and on the frames after it; retrieval (once per episode: colour/shape embedding of a 128x128 crop + nearest neighbour in a
 60-entry memory), contact transfer (SIFT + RANSAC between two crops, back-projection), pose DDIM
 (50 steps), propagation, and the action DDIM (10 steps) with the trajectory encoder, for the small and
-paper presets at batch 1. The per-chunk path is pose DDIM + propagation + action DDIM.
+paper presets at batch 1. The per-chunk path is pose DDIM + propagation + action DDIM. The small
+preset is also timed with 10 pose DDIM steps (`--policy.pose_num_inference_steps=10`) and with one
+torch thread, side by side, to show what the per-chunk latency is made of.
 """
 
 import argparse
@@ -78,12 +81,16 @@ def main():
         px = matcher.match(memory.crop[idx].numpy(), memory.contact_pixel[idx].numpy(), crop, cmask)
         return back_project(box.to_image(px), depth, k)
 
+    print("\n== anchor step on the synthetic RGB-D scene (memory of 3 demos) ==")
+    anchor_step_timings(args.repeats)
+
     print("\n== once per episode ==")
     print(f"retrieval (crop + colour/shape embedding + NN in 60 entries): {median_ms(retrieval, args.repeats):7.2f} ms")
     print(f"retrieval + SIFT/RANSAC transfer + back-projection:          {median_ms(transfer, args.repeats):7.2f} ms")
 
-    for preset in ("small", "paper"):
-        policy = affordtraj_policy(preset, "full").eval()
+    variants = [("small", {}), ("small", {"pose_num_inference_steps": 10}), ("paper", {})]
+    for preset, overrides in variants:
+        policy = affordtraj_policy(preset, "full", **overrides).eval()
         model = policy.model
         obs = obs_step("affordtraj", "cpu")
         hist = {k: v[:, None].repeat(1, 2, *([1] * (v.ndim - 1))) for k, v in obs.items()}
@@ -94,11 +101,55 @@ def main():
             pose_ms = median_ms(lambda: model.pose_model.sample(history), args.repeats)
             prop_ms = median_ms(lambda: propagate(future, c_obj), args.repeats)
             act_ms = median_ms(lambda: model.conditional_sample(model.encode_observations(hist)), args.repeats)
-        print(f"\n== per 8-action chunk, preset {preset} (batch 1) ==")
+        print(f"\n== per 8-action chunk, preset {preset} {overrides or ''} (batch 1) ==")
         print(f"pose DDIM ({model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms")
         print(f"propagation:                {prop_ms:8.3f} ms")
         print(f"action DDIM (10 steps, incl. encoders and the pose DDIM inside encode): {act_ms:8.2f} ms")
         print(f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms (the action timing already contains the pose DDIM)")
+        if preset == "small" and not overrides:
+            threads = torch.get_num_threads()
+            torch.set_num_threads(1)
+            with torch.no_grad():
+                one = median_ms(lambda: model.conditional_sample(model.encode_observations(hist)), args.repeats)
+            torch.set_num_threads(threads)
+            print(f"per-chunk path with 1 torch thread (vs {threads}): {one:8.2f} ms")
+
+
+def anchor_step_timings(repeats: int) -> None:
+    from lerobot.lerobot_types import TransitionKey
+
+    from lerobot_affordtraj.affordance.anchor import memory_entry_from_view, rgbd_view
+    from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
+    from lerobot_affordtraj.constants import OBS_EPISODE_STEP
+    from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
+
+    def observation(seed: int, t: int) -> dict:
+        scene = SyntheticScene.sample(np.random.default_rng(seed))
+        frame = scene.frame(t, scene.ee0, 512, camera=True)
+        obs = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)).unsqueeze(0) for k, v in frame.items()}
+        obs["observation.images.top"] = obs["observation.images.top"].permute(0, 3, 1, 2) / 255.0
+        obs[OBS_EPISODE_STEP] = torch.tensor([[float(t)]])
+        return obs
+
+    memory, enc = AffordanceMemory(), ColorShapeEncoder()
+    for seed in range(3):
+        obs = observation(seed, 0)
+        contact = SyntheticScene.sample(np.random.default_rng(seed)).contact(0)
+        entry = memory_entry_from_view(
+            rgbd_view(obs, "top", 0, [SEG_BOX]), contact, obs["observation.object_pose"][0].numpy(), enc
+        )
+        memory.add(SYNTHETIC_TASK, encoder=enc.name, **entry)
+    step = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX])
+    step.set_memory(memory)
+    start, later = observation(100, 0), observation(100, 5)
+    complementary = {"task": [SYNTHETIC_TASK]}
+
+    def call(obs):
+        return step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: complementary})
+
+    print(f"episode start (crop, embed, retrieve, SIFT transfer, back-project): {median_ms(lambda: call(start), repeats):7.2f} ms")
+    call(start)
+    print(f"later frames (carry c~ with the tracked pose):                    {median_ms(lambda: call(later), repeats):7.3f} ms")
 
 
 if __name__ == "__main__":

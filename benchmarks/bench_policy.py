@@ -36,8 +36,8 @@ from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 N_POINTS, STATE_DIM, ACTION_DIM, H, ENV_DIM = 512, 16, 4, 4, 64
 
 
-def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cpu") -> AffordTrajPolicy:
-    cfg = AffordTrajConfig(preset=preset, conditioning=conditioning, device=device)
+def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cpu", **overrides) -> AffordTrajPolicy:
+    cfg = AffordTrajConfig(preset=preset, conditioning=conditioning, device=device, **overrides)
     cfg.input_features = {
         OBS_POINTCLOUD: PolicyFeature(FeatureType.STATE, (N_POINTS, 6)),
         OBS_STATE: PolicyFeature(FeatureType.STATE, (STATE_DIM,)),

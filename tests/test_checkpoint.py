@@ -21,8 +21,8 @@ INFERENCE_FILES = {
     "config.json",
     "model.safetensors",
     "policy_preprocessor.json",
-    "policy_preprocessor_step_3_normalizer_processor.safetensors",
-    "policy_preprocessor_step_4_affordtraj_geometry_normalizer.safetensors",
+    "policy_preprocessor_step_4_normalizer_processor.safetensors",
+    "policy_preprocessor_step_5_affordtraj_geometry_normalizer.safetensors",
     "policy_postprocessor.json",
     "policy_postprocessor_step_0_unnormalizer_processor.safetensors",
 }

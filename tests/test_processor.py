@@ -23,6 +23,7 @@ def test_standard_steps_are_kept(synthetic_dataset):
     assert names == [
         "RenameObservationsProcessorStep",
         "AddBatchDimensionProcessorStep",
+        "AffordTrajAnchorStep",
         "DeviceProcessorStep",
         "NormalizerProcessorStep",
         "AffordTrajGeometryNormalizerStep",
@@ -88,7 +89,7 @@ def test_saved_and_reloaded_processors_match(synthetic_dataset, tmp_path):
     pre.save_pretrained(tmp_path)
     post.save_pretrained(tmp_path)
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert f"policy_preprocessor_step_4_{GEOMETRY_NORMALIZER_NAME}.safetensors" in files
+    assert f"policy_preprocessor_step_5_{GEOMETRY_NORMALIZER_NAME}.safetensors" in files
     pre2, post2 = make_pre_post_processors(policy.config, pretrained_path=str(tmp_path))
     obs = frame_observation(synthetic_dataset, 11)
     a, b = pre(dict(obs)), pre2(dict(obs))

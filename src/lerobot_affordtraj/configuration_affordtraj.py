@@ -128,6 +128,23 @@ class AffordTrajConfig(PreTrainedConfig):
             train in the same `lerobot-train` run).
         pose_noise_seed: Seed of the pose model's initial DDIM noise at inference (DDIM is
             deterministic given the noise, so tau is a deterministic function of the history).
+        affordance_memory_path: Affordance memory file written by `affordtraj-build-memory`; it is loaded
+            into the `affordtraj_anchor` preprocessor step when the processors are built, so the checkpoint
+            carries it (step safetensors). None: no memory (inference then needs contact points from the
+            observation, or fails with a clear error).
+        anchor_mode: How the anchor contact is placed at inference: "perception" (retrieval, dense
+            correspondence, depth back-projection; the default wherever RGB-D exists) or "privileged"
+            (retrieval, then the demo's object-frame contact; simulation with ground-truth poses).
+        anchor_camera: Camera whose RGB-D view the anchor step reads (`observation.images.<cam>`,
+            `observation.<cam>_depth`, `_mask` or `_segmentation`, `_intrinsics`, `_cam_to_world`).
+        anchor_target_segmentation_ids: Segmentation ids of the target object in `<cam>_segmentation`.
+        anchor_image_encoder: Retrieval embedding: "color_shape" (no weights) or "clip".
+        anchor_image_encoder_path: Local directory of the CLIP weights (for "clip").
+        anchor_matcher: Correspondence: "sift_ransac" (no weights) or "dinov2".
+        anchor_matcher_path: Local directory of the DINOv2 weights (for "dinov2").
+        anchor_transfer_fallback: On a failed transfer: "memory_contact" (warn, use the demo's
+            object-frame contact) or "error".
+        anchor_task: Task label used for retrieval; None takes the env's/robot's task string.
         down_dims: Channel widths of the action U-Net stages (None: from `preset`).
         kernel_size: Convolution kernel size of the U-Net.
         n_groups: GroupNorm groups in the U-Net blocks.
@@ -200,6 +217,18 @@ class AffordTrajConfig(PreTrainedConfig):
     pose_loss_weight: float = 1.0
     pose_noise_seed: int = 0
 
+    # Anchor contact point at inference (the `affordtraj_anchor` preprocessor step).
+    affordance_memory_path: str | None = None
+    anchor_mode: str = "perception"
+    anchor_camera: str | None = None
+    anchor_target_segmentation_ids: tuple[int, ...] | None = None
+    anchor_image_encoder: str = "color_shape"
+    anchor_image_encoder_path: str | None = None
+    anchor_matcher: str = "sift_ransac"
+    anchor_matcher_path: str | None = None
+    anchor_transfer_fallback: str = "memory_contact"
+    anchor_task: str | None = None
+
     # Action U-Net.
     down_dims: tuple[int, ...] | None = None
     kernel_size: int = 5
@@ -257,6 +286,12 @@ class AffordTrajConfig(PreTrainedConfig):
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
             raise ValueError(
                 f"`num_inference_steps` ({self.num_inference_steps}) must be in [1, num_train_timesteps]."
+            )
+        if self.anchor_mode not in ("perception", "privileged"):
+            raise ValueError(f"`anchor_mode` must be 'perception' or 'privileged', got {self.anchor_mode!r}.")
+        if self.anchor_transfer_fallback not in ("memory_contact", "error"):
+            raise ValueError(
+                f"`anchor_transfer_fallback` must be 'memory_contact' or 'error', got {self.anchor_transfer_fallback!r}."
             )
         if self.trajectory_training_source not in TRAJECTORY_SOURCES:
             raise ValueError(

@@ -33,6 +33,10 @@ OBS_OBJECT_POSE = "observation.object_pose"
 #: object's pose at the episode's first frame; two-object tasks: the target object's current pose.
 OBS_TARGET_POSE = "observation.target_pose"
 
+#: (1,) control steps since the episode started (0 at reset). Envs that hand it over let the
+#: preprocessor see episode starts (`lerobot-eval` never resets processors).
+OBS_EPISODE_STEP = "observation.episode_step"
+
 ACTION = ACTION
 
 POSE_DIM = 7
@@ -42,3 +46,26 @@ POINT_DIM = 6
 POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY)
 #: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
 POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE)
+
+
+class CameraKeys:
+    """Observation keys of one RGB-D camera named `name` (LeRobot's naming: `observation.images.<cam>`
+    for colour, `<cam>_depth` next to it as LeRobot's robots do).
+
+    Attributes:
+        image: (3, H, W) float in [0, 1] (LeRobot's image layout after `preprocess_observation`).
+        depth: (H, W) or (H, W, 1) metric depth in metres; 0 = no return.
+        segmentation: (H, W) integer actor/instance ids (simulation, or a segmentation model).
+        mask: (H, W) target-object mask (bool or {0, 1}); used instead of `segmentation` when present.
+        intrinsics: (3, 3) pinhole K.
+        cam_to_world: (4, 4) camera-to-point-cloud-frame transform, OpenCV camera axes.
+    """
+
+    def __init__(self, name: str):
+        self.name = name
+        self.image = f"observation.images.{name}"
+        self.depth = f"observation.{name}_depth"
+        self.segmentation = f"observation.{name}_segmentation"
+        self.mask = f"observation.{name}_mask"
+        self.intrinsics = f"observation.{name}_intrinsics"
+        self.cam_to_world = f"observation.{name}_cam_to_world"

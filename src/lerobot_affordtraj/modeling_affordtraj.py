@@ -187,6 +187,7 @@ class AffordTrajModel(nn.Module):
 
         self.trajectory_encoder = None
         self.pose_model = None
+        self.last_trajectory: Tensor | None = None
         traj_dim = 0
         if spec.trajectory is not None:
             self.pose_model = PoseTrajectoryDiffusion(
@@ -251,7 +252,10 @@ class AffordTrajModel(nn.Module):
         # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
         cond = torch.cat(features, dim=-1).reshape(b, -1)
         if self.trajectory_encoder is not None:
-            cond = torch.cat([cond, self.trajectory_encoder(self.trajectory(batch))], dim=-1)
+            trajectory = self.trajectory(batch)
+            if not self.training:  # kept for pictures and logs (`affordtraj-show`), normalized coordinates
+                self.last_trajectory = trajectory.detach()
+            cond = torch.cat([cond, self.trajectory_encoder(trajectory)], dim=-1)
         return cond
 
     def pose_history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:

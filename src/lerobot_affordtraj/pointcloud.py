@@ -137,3 +137,35 @@ def prepare_point_cloud(
         extra = rng.integers(0, idx.size, size=num_points - idx.size)
         chosen = np.concatenate([np.arange(idx.size), extra])
     return points[chosen].astype(np.float32)
+
+
+def depth_to_points(depth: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.ndarray | None = None):
+    """Back-project every pixel of a metric depth image (OpenCV camera axes).
+
+    Args:
+        depth: (H, W) or (H, W, 1) depth in metres; 0 / non-finite = no return.
+        intrinsics: (3, 3) K.
+        cam_to_world: (4, 4) camera-to-frame transform; None keeps camera coordinates.
+    Returns:
+        (xyz (H*W, 3) float32, valid (H*W,) bool). Pixel (u, v) is row v * W + u.
+    """
+    depth = np.asarray(depth, dtype=np.float32)
+    if depth.ndim == 3 and depth.shape[-1] == 1:
+        depth = depth[..., 0]
+    if depth.ndim != 2:
+        raise ValueError(f"depth_to_points: `depth` must be (H, W) or (H, W, 1), got {depth.shape}.")
+    k = np.asarray(intrinsics, dtype=np.float64)
+    if k.shape != (3, 3):
+        raise ValueError(f"depth_to_points: `intrinsics` must be (3, 3), got {k.shape}.")
+    h, w = depth.shape
+    u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    z = depth
+    valid = (np.isfinite(z) & (z > 0)).reshape(-1)
+    z = np.where(np.isfinite(z), z, 0)
+    xyz = np.stack([(u - k[0, 2]) * z / k[0, 0], (v - k[1, 2]) * z / k[1, 1], z], axis=-1).reshape(-1, 3)
+    if cam_to_world is not None:
+        t = np.asarray(cam_to_world, dtype=np.float64)
+        if t.shape != (4, 4):
+            raise ValueError(f"depth_to_points: `cam_to_world` must be (4, 4), got {t.shape}.")
+        xyz = xyz @ t[:3, :3].T + t[:3, 3]
+    return xyz.astype(np.float32), valid

@@ -1,7 +1,9 @@
 """Pre/post-processors of the `affordtraj` policy.
 
-Preprocessor: rename -> to_batch -> device -> LeRobot normalizer (state; action in training) ->
-`affordtraj_geometry_normalizer` (point cloud, contact points, trajectories, poses).
+Preprocessor: rename -> to_batch -> `affordtraj_anchor` (contact point + target frame at inference,
+from the affordance memory; pass-through when the data carries them) -> device -> LeRobot normalizer
+(state; action in training) -> `affordtraj_geometry_normalizer` (point cloud, contact points,
+trajectories, poses).
 Postprocessor: LeRobot unnormalizer (action) -> device (cpu).
 
 Why geometry has its own normalizer
@@ -35,8 +37,9 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 from torch import Tensor
 
+from .affordance.anchor_step import AffordTrajAnchorStep
 from .configuration_affordtraj import AffordTrajConfig
-from .constants import OBS_POINTCLOUD, OBS_STATE, POINT_KEYS, POSE_KEYS
+from .constants import OBS_CONTACT_POINT, OBS_POINTCLOUD, OBS_STATE, POINT_KEYS, POSE_KEYS
 
 GEOMETRY_NORMALIZER_NAME = "affordtraj_geometry_normalizer"
 
@@ -132,6 +135,35 @@ class AffordTrajGeometryNormalizerStep(ObservationProcessorStep):
         return features
 
 
+def make_anchor_step(config: AffordTrajConfig) -> AffordTrajAnchorStep:
+    """The `affordtraj_anchor` step for `config`, with the memory file loaded when one is named."""
+    spec = config.conditioning_spec
+    step = AffordTrajAnchorStep(
+        produce_contact=spec.static_key == OBS_CONTACT_POINT or spec.trajectory == "affordance",
+        produce_target_pose=spec.trajectory is not None,
+        mode=config.anchor_mode,
+        camera=config.anchor_camera,
+        target_segmentation_ids=list(config.anchor_target_segmentation_ids or []) or None,
+        image_encoder=config.anchor_image_encoder,
+        image_encoder_path=config.anchor_image_encoder_path,
+        matcher=config.anchor_matcher,
+        matcher_path=config.anchor_matcher_path,
+        transfer_fallback=config.anchor_transfer_fallback,
+        task=config.anchor_task,
+    )
+    if config.affordance_memory_path:
+        from .affordance.memory import load_memory
+
+        memory = load_memory(config.affordance_memory_path)
+        if memory.encoder != config.anchor_image_encoder:
+            raise ValueError(
+                f"{config.affordance_memory_path} was built with image encoder {memory.encoder!r}; set "
+                f"--policy.anchor_image_encoder={memory.encoder} or rebuild the memory."
+            )
+        step.set_memory(memory)
+    return step
+
+
 def make_affordtraj_pre_post_processors(
     config: AffordTrajConfig,
     dataset_stats: dict[str, dict[str, torch.Tensor]] | None = None,
@@ -151,6 +183,9 @@ def make_affordtraj_pre_post_processors(
     steps.normalize.normalize_observation_keys = {OBS_STATE}
     geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features or {}, dataset_stats)
     return make_policy_processor_pipelines(
-        input_steps=[steps.rename_observations, steps.add_batch_dim, steps.to_device, steps.normalize, geometry],
+        input_steps=[
+            steps.rename_observations, steps.add_batch_dim, make_anchor_step(config), steps.to_device,
+            steps.normalize, geometry,
+        ],
         output_steps=[steps.unnormalize, steps.to_cpu],
     )

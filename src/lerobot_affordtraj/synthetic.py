@@ -1,13 +1,16 @@
-"""A small synthetic affordtraj dataset with the real feature set, written as a real LeRobotDataset v3.
+"""A small synthetic affordtraj scene, dataset and (in `sim/synthetic_env.py`) `lerobot-eval` env.
 
-The scene: a box slides on a table at constant velocity while turning about z at a constant rate; a
-contact point is fixed on the box; a point "gripper" moves towards the contact point. Observations
-are produced the same way a converter would produce them (through `prepare_point_cloud`), and every
-geometric feature is consistent with the others (the contact point lies on the box, the affordance
-trajectory is the contact point carried by the future box poses). Used by the tests, the benchmarks
+The scene: a textured 10 cm box slides on a table at constant velocity while turning about z at a
+constant rate; a contact point is fixed on the box's top face; a point "gripper" must reach it. One
+top-down pinhole RGB-D camera sees the scene; it is rendered exactly (ray casting), so colour, depth,
+segmentation, intrinsics and extrinsics are consistent, and the point cloud is the depth image
+back-projected and passed through `prepare_point_cloud` (the same path a real RGB-D camera takes).
+Every geometric feature agrees with the others: the contact point lies on the box, the affordance
+trajectory is the contact point carried by the future box poses. Used by the tests, the benchmarks
 and as a worked example of the dataset layout; not a benchmark task.
 """
 
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -24,18 +27,183 @@ from .constants import (
     OBS_TARGET_POSE,
     POINT_DIM,
     POSE_DIM,
+    CameraKeys,
 )
-from .pointcloud import prepare_point_cloud
+from .pointcloud import depth_to_points, prepare_point_cloud
 
 SYNTHETIC_TASK = "reach the contact point on the sliding box"
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "gripper"]
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
 POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+CAMERA = "top"
+#: Segmentation ids of the rendered scene.
+SEG_TABLE, SEG_BOX = 1, 2
+#: Largest end-effector move per step (m); actions are clipped to it.
+MAX_STEP = 0.02
+BOX_HALF = 0.05
+#: Contact point in the box frame: on the top face, off-centre (so the yaw matters).
+CONTACT_LOCAL = np.array([0.6 * BOX_HALF, 0.3 * BOX_HALF, BOX_HALF])
+WORKSPACE_MIN, WORKSPACE_MAX = (-0.3, -0.3, 0.004), (0.3, 0.3, 0.5)
 
 
-def synthetic_features(num_points: int, horizon: int) -> dict:
-    """LeRobotDataset feature spec of the affordtraj dataset layout."""
-    return {
+@dataclass
+class SyntheticCamera:
+    """A top-down pinhole camera 0.7 m above the table centre (OpenCV axes: x right, y down, z forward)."""
+
+    width: int = 192
+    height: int = 192
+    focal: float = 300.0
+    height_above_table: float = 0.7
+
+    @property
+    def intrinsics(self) -> np.ndarray:
+        return np.array(
+            [[self.focal, 0, self.width / 2], [0, self.focal, self.height / 2], [0, 0, 1]], dtype=np.float32
+        )
+
+    @property
+    def cam_to_world(self) -> np.ndarray:
+        t = np.eye(4, dtype=np.float32)
+        t[:3, :3] = np.array([[1, 0, 0], [0, -1, 0], [0, 0, -1]], dtype=np.float32)
+        t[2, 3] = self.height_above_table
+        return t
+
+
+def _texture(seed: int, cells: int) -> np.ndarray:
+    return np.random.default_rng(seed).integers(30, 256, size=(cells, cells, 3)).astype(np.uint8)
+
+
+#: The box's top-face texture (the same object in every episode) and the table's.
+BOX_TEXTURE = _texture(1234, 8)
+
+
+def yaw_quat(theta: np.ndarray) -> np.ndarray:
+    """(..., 4) sign-canonical wxyz quaternions of rotations by `theta` about z."""
+    q = np.stack([np.cos(theta / 2), 0 * theta, 0 * theta, np.sin(theta / 2)], axis=-1)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def yaw_matrix(theta: float) -> np.ndarray:
+    c, s = np.cos(theta), np.sin(theta)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class SyntheticScene:
+    """One episode's box motion (analytic in the step t) and its rendering.
+
+    Attributes:
+        centre0, velocity: (3,) box centre at t = 0 and per-step velocity (m).
+        yaw0, yaw_rate: yaw at t = 0 and per step (rad).
+        ee0: (3,) initial end-effector position.
+    """
+
+    centre0: np.ndarray
+    velocity: np.ndarray
+    yaw0: float
+    yaw_rate: float
+    ee0: np.ndarray
+    camera: SyntheticCamera = field(default_factory=SyntheticCamera)
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> "SyntheticScene":
+        return cls(
+            centre0=np.array([rng.uniform(-0.06, 0.06), rng.uniform(-0.06, 0.06), BOX_HALF]),
+            velocity=np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002), 0.0]),
+            yaw0=float(rng.uniform(-np.pi, np.pi)),
+            yaw_rate=float(rng.uniform(-0.05, 0.05)),
+            ee0=np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), 0.25]),
+        )
+
+    def centre(self, t: float) -> np.ndarray:
+        return self.centre0 + self.velocity * t
+
+    def yaw(self, t: float) -> float:
+        return self.yaw0 + self.yaw_rate * t
+
+    def pose(self, t: float) -> np.ndarray:
+        """(7,) box pose [x y z qw qx qy qz] at step t."""
+        return np.concatenate([self.centre(t), yaw_quat(np.array(self.yaw(t)))])
+
+    def contact(self, t: float) -> np.ndarray:
+        """(3,) the contact point (fixed on the box) at step t."""
+        return self.centre(t) + yaw_matrix(self.yaw(t)) @ CONTACT_LOCAL
+
+    def render(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ray-cast the camera view at step t: rgb (H, W, 3) uint8, depth (H, W) float32 m, seg (H, W) int32."""
+        cam = self.camera
+        k_inv = np.linalg.inv(cam.intrinsics.astype(np.float64))
+        u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
+        rays_cam = np.stack([u, v, np.ones_like(u)], -1) @ k_inv.T  # z = 1: the ray parameter is the depth
+        c2w = cam.cam_to_world.astype(np.float64)
+        dirs, origin = rays_cam @ c2w[:3, :3].T, c2w[:3, 3]
+        depth = -origin[2] / dirs[..., 2]  # the table plane z = 0
+        table_hit = origin + depth[..., None] * dirs
+        checker = (np.floor(table_hit[..., 0] / 0.02) + np.floor(table_hit[..., 1] / 0.02)) % 2
+        rgb = np.where(checker[..., None] > 0, 120, 95).astype(np.float64) * np.ones(3)
+        seg = np.full(depth.shape, SEG_TABLE, np.int32)
+        # The box: slab test in the box frame.
+        rot = yaw_matrix(self.yaw(t))
+        o_box, d_box = rot.T @ (origin - self.centre(t)), dirs @ rot
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1, t2 = (-BOX_HALF - o_box) / d_box, (BOX_HALF - o_box) / d_box
+        t_near, t_far = np.minimum(t1, t2).max(-1), np.maximum(t1, t2).min(-1)
+        inside = (t_far >= t_near) & (t_near > 0) & (t_near < depth)
+        depth = np.where(inside, t_near, depth)
+        seg[inside] = SEG_BOX
+        local = o_box + t_near[..., None] * d_box
+        top = inside & (np.argmax(np.minimum(t1, t2), -1) == 2)
+        cells = BOX_TEXTURE.shape[0]
+        iu = np.clip(((local[..., 0] + BOX_HALF) / (2 * BOX_HALF) * cells).astype(int), 0, cells - 1)
+        iv = np.clip(((local[..., 1] + BOX_HALF) / (2 * BOX_HALF) * cells).astype(int), 0, cells - 1)
+        rgb[top] = BOX_TEXTURE[iv[top], iu[top]]
+        rgb[inside & ~top] = (150, 40, 40)
+        return rgb.astype(np.uint8), depth.astype(np.float32), seg
+
+    def frame(self, t: int, ee: np.ndarray, num_points: int, camera: bool = False) -> dict[str, np.ndarray]:
+        """Observation features at step t (what the dataset stores and the env hands over), unbatched.
+
+        The cloud: the depth image back-projected, cropped above the table, plus the end effector as
+        point 0 (so farthest point sampling always keeps it).
+        """
+        rgb, depth, seg = self.render(t)
+        cam = self.camera
+        xyz, valid = depth_to_points(depth, cam.intrinsics, cam.cam_to_world)
+        xyz = np.concatenate([ee[None].astype(np.float32), xyz])
+        colours = np.concatenate([[[40, 200, 40]], rgb.reshape(-1, 3)]).astype(np.uint8)
+        cloud = prepare_point_cloud(
+            xyz, colours, num_points, valid_mask=np.append(True, valid),
+            workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX,
+        )
+        gripper = float(np.linalg.norm(self.contact(t) - ee) < MAX_STEP)
+        out = {
+            OBS_POINTCLOUD: cloud,
+            OBS_STATE: np.append(ee, gripper).astype(np.float32),
+            OBS_OBJECT_CENTER: self.centre(t).astype(np.float32),
+            OBS_OBJECT_POSE: self.pose(t).astype(np.float32),
+        }
+        if camera:
+            keys = CameraKeys(CAMERA)
+            out.update(
+                {
+                    keys.image: rgb,
+                    keys.depth: depth,
+                    keys.segmentation: seg.astype(np.float32),
+                    keys.intrinsics: cam.intrinsics,
+                    keys.cam_to_world: cam.cam_to_world,
+                }
+            )
+        return out
+
+    def expert_action(self, t: int, ee: np.ndarray) -> np.ndarray:
+        """The demonstrator: move towards where the contact point will be next step, close when there."""
+        delta = np.clip(self.contact(t + 1) - ee, -MAX_STEP, MAX_STEP)
+        return np.append(delta, float(np.linalg.norm(self.contact(t) - ee) < MAX_STEP)).astype(np.float32)
+
+
+def synthetic_features(num_points: int, horizon: int, camera: bool = False) -> dict:
+    """LeRobotDataset feature spec of the affordtraj dataset layout (+ the RGB-D camera when `camera`)."""
+    features = {
         OBS_POINTCLOUD: {"dtype": "float32", "shape": (num_points, POINT_DIM), "names": None},
         OBS_STATE: {"dtype": "float32", "shape": (len(STATE_NAMES),), "names": STATE_NAMES},
         OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
@@ -46,67 +214,44 @@ def synthetic_features(num_points: int, horizon: int) -> dict:
         OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, POSE_DIM), "names": None},
         ACTION: {"dtype": "float32", "shape": (len(ACTION_NAMES),), "names": ACTION_NAMES},
     }
-
-
-def _yaw_quat(theta: np.ndarray) -> np.ndarray:
-    """(..., 4) wxyz quaternions of rotations by `theta` about z."""
-    return np.stack([np.cos(theta / 2), 0 * theta, 0 * theta, np.sin(theta / 2)], axis=-1)
-
-
-def _yaw_rotate(points: np.ndarray, theta: float) -> np.ndarray:
-    c, s = np.cos(theta), np.sin(theta)
-    rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=np.float64)
-    return points @ rot.T
-
-
-def synthetic_episode(rng: np.random.Generator, length: int, num_points: int, horizon: int) -> list[dict]:
-    """Frames (dicts of feature arrays, without "task") of one synthetic episode."""
-    half = 0.03
-    centre0 = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.2, 0.2), half])
-    velocity = np.array([rng.uniform(-0.004, 0.004), rng.uniform(-0.004, 0.004), 0.0])
-    yaw0, yaw_rate = rng.uniform(-np.pi, np.pi), rng.uniform(-0.05, 0.05)
-    contact_local = np.array([half, 0.0, half * 0.5])  # on the box's +x face
-    # Box surface and table points in the box's own frame / the world.
-    face = rng.uniform(-half, half, size=(600, 3))
-    axis = rng.integers(0, 3, size=600)
-    face[np.arange(600), axis] = np.sign(rng.uniform(-1, 1, size=600)) * half
-    table = np.column_stack([rng.uniform(-0.3, 0.3, 1500), rng.uniform(-0.4, 0.4, 1500), np.zeros(1500)])
-
-    steps = length + horizon
-    centres = centre0 + velocity * np.arange(steps)[:, None]
-    yaws = yaw0 + yaw_rate * np.arange(steps)
-    poses = np.concatenate([centres, _yaw_quat(yaws)], axis=1)  # (steps, 7), qw = cos(yaw/2) may be < 0
-    poses[poses[:, 3] < 0, 3:] *= -1  # sign-canonical quaternions
-    contacts = np.stack([centres[i] + _yaw_rotate(contact_local, yaws[i]) for i in range(steps)])
-
-    ee = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-0.3, 0.3), 0.2])
-    frames = []
-    for t in range(length):
-        box = centres[t] + _yaw_rotate(face, yaws[t])
-        xyz = np.concatenate([box, table, ee[None]])
-        rgb = np.concatenate(
-            [np.tile([200, 40, 40], (len(box), 1)), np.tile([90, 90, 90], (len(table), 1)), [[40, 200, 40]]]
-        ).astype(np.uint8)
-        cloud = prepare_point_cloud(
-            xyz, rgb, num_points, workspace_min=(-0.5, -0.5, -0.01), workspace_max=(0.5, 0.5, 0.5)
-        )
-        delta = np.clip(contacts[t] - ee, -0.02, 0.02)
-        gripper = 1.0 if np.linalg.norm(contacts[t] - ee) < 0.02 else 0.0
-        frames.append(
+    if camera:
+        cam, keys = SyntheticCamera(), CameraKeys(CAMERA)
+        hw = (cam.height, cam.width)
+        features.update(
             {
-                OBS_POINTCLOUD: cloud,
-                OBS_STATE: np.append(ee, gripper).astype(np.float32),
-                OBS_CONTACT_POINT: contacts[t].astype(np.float32),
-                OBS_OBJECT_CENTER: centres[t].astype(np.float32),
-                OBS_OBJECT_POSE: poses[t].astype(np.float32),
-                # Single-object task: the target frame is the object's pose at the first frame.
-                OBS_TARGET_POSE: poses[0].astype(np.float32),
-                OBS_AFFORDANCE_TRAJECTORY: contacts[t + 1 : t + 1 + horizon].astype(np.float32),
-                OBS_OBJECT_POSE_TRAJECTORY: poses[t + 1 : t + 1 + horizon].astype(np.float32),
-                ACTION: np.append(delta, gripper).astype(np.float32),
+                keys.image: {"dtype": "image", "shape": (*hw, 3), "names": ["height", "width", "channels"]},
+                keys.depth: {"dtype": "float32", "shape": hw, "names": None},
+                keys.segmentation: {"dtype": "float32", "shape": hw, "names": None},
+                keys.intrinsics: {"dtype": "float32", "shape": (3, 3), "names": None},
+                keys.cam_to_world: {"dtype": "float32", "shape": (4, 4), "names": None},
             }
         )
-        ee = ee + delta
+    return features
+
+
+def synthetic_episode(
+    rng: np.random.Generator, length: int, num_points: int, horizon: int, camera: bool = False
+) -> list[dict]:
+    """Frames (dicts of feature arrays, without "task") of one demonstrated synthetic episode."""
+    scene = SyntheticScene.sample(rng)
+    ee = scene.ee0.copy()
+    frames = []
+    for t in range(length):
+        frame = scene.frame(t, ee, num_points, camera)
+        future = np.arange(t + 1, t + 1 + horizon)
+        action = scene.expert_action(t, ee)
+        frame.update(
+            {
+                OBS_CONTACT_POINT: scene.contact(t).astype(np.float32),
+                # Single-object task: the target frame is the object's pose at the first frame.
+                OBS_TARGET_POSE: scene.pose(0).astype(np.float32),
+                OBS_AFFORDANCE_TRAJECTORY: np.stack([scene.contact(k) for k in future]).astype(np.float32),
+                OBS_OBJECT_POSE_TRAJECTORY: np.stack([scene.pose(k) for k in future]).astype(np.float32),
+                ACTION: action,
+            }
+        )
+        frames.append(frame)
+        ee = ee + action[:3]
     return frames
 
 
@@ -119,11 +264,12 @@ def make_synthetic_dataset(
     horizon: int = 4,
     fps: int = 20,
     seed: int = 0,
+    camera: bool = False,
 ):
     """Write a synthetic affordtraj LeRobotDataset to `root` (which must not exist) and return it.
 
     Uses LeRobot's own `create` / `add_frame` / `save_episode` / `finalize`, so stats exist for every
-    float feature.
+    float feature. Episode i's scene is `SyntheticScene.sample(np.random.default_rng([seed, i]))`.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -131,11 +277,12 @@ def make_synthetic_dataset(
     if root.exists():
         raise FileExistsError(f"{root} exists; make_synthetic_dataset never writes into an existing directory.")
     dataset = LeRobotDataset.create(
-        repo_id=repo_id, fps=fps, features=synthetic_features(num_points, horizon), root=root, use_videos=False
+        repo_id=repo_id, fps=fps, features=synthetic_features(num_points, horizon, camera), root=root,
+        use_videos=False,
     )
-    rng = np.random.default_rng(seed)
-    for _ in range(num_episodes):
-        for frame in synthetic_episode(rng, episode_length, num_points, horizon):
+    for i in range(num_episodes):
+        rng = np.random.default_rng([seed, i])
+        for frame in synthetic_episode(rng, episode_length, num_points, horizon, camera):
             dataset.add_frame({**frame, "task": SYNTHETIC_TASK})
         dataset.save_episode()
     dataset.finalize()

@@ -94,3 +94,33 @@ class AffordanceMemory:
         if missing:
             raise ValueError(f"affordance memory state lacks {missing}: the checkpoint is incomplete.")
         return cls(tasks=list(tasks), encoder=encoder, **{k: state[k] for k in STATE_KEYS})
+
+
+def save_memory(memory: AffordanceMemory, path) -> None:
+    """Write the memory to one safetensors file (tensors + tasks/encoder as JSON metadata)."""
+    import json
+
+    from safetensors.torch import save_file
+
+    meta = {"tasks": json.dumps(memory.tasks), "encoder": memory.encoder, "format": "affordtraj-memory-v1"}
+    save_file(memory.state_dict(), str(path), metadata=meta)
+
+
+def load_memory(path) -> AffordanceMemory:
+    """Read a memory written by `save_memory` / `affordtraj-build-memory`."""
+    import json
+    from pathlib import Path
+
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"No affordance memory at {path}: build one with `affordtraj-build-memory --output {path} ...`."
+        )
+    with safe_open(str(path), framework="pt") as f:
+        meta = f.metadata() or {}
+        if meta.get("format") != "affordtraj-memory-v1":
+            raise ValueError(f"{path} is not an affordtraj memory file (metadata format {meta.get('format')!r}).")
+        state = {k: f.get_tensor(k) for k in f.keys()}
+    return AffordanceMemory.from_state_dict(json.loads(meta["tasks"]), meta["encoder"], state)

@@ -104,3 +104,18 @@ def propagate(poses: Tensor, point: Tensor) -> Tensor:
         (..., K, 3) the contact point carried by each pose.
     """
     return pose_apply(poses, point.unsqueeze(-2))
+
+
+def check_pose(pose: Tensor, name: str, tol: float = 1e-3) -> None:
+    """Raise ValueError unless `pose` (..., 7) is finite with unit quaternions (within `tol`)."""
+    pose = torch.as_tensor(pose)
+    if pose.shape[-1] != 7:
+        raise ValueError(f"'{name}' must end in 7 values [x y z qw qx qy qz], got shape {tuple(pose.shape)}.")
+    if not torch.isfinite(pose).all():
+        raise ValueError(f"'{name}' contains NaN/inf: the object pose tracker lost the object; re-detect it.")
+    norm = pose[..., 3:].norm(dim=-1)
+    if ((norm - 1).abs() > tol).any():
+        raise ValueError(
+            f"'{name}' has non-unit quaternions (norms {norm.min().item():.4f}..{norm.max().item():.4f}); "
+            "poses are [x y z qw qx qy qz] with a unit wxyz quaternion: normalise the tracker output."
+        )

@@ -108,7 +108,7 @@ class SiftRansacMatcher:
         self.sift = cv2.SIFT_create()
 
     def match(self, src_crop, src_pixel, tgt_crop, tgt_mask=None, src_mask=None) -> np.ndarray:
-        gray = lambda im: cv2.cvtColor(im, cv2.COLOR_RGB2GRAY)  # noqa: E731
+        gray = lambda im: cv2.cvtColor(im, cv2.COLOR_RGB2GRAY)
         m_src = None if src_mask is None else src_mask.astype(np.uint8)
         m_tgt = None if tgt_mask is None else tgt_mask.astype(np.uint8)
         kp1, d1 = self.sift.detectAndCompute(gray(src_crop), m_src)

@@ -1,0 +1,231 @@
+"""`affordtraj_anchor`: the preprocessor step that produces the contact point and the target frame.
+
+At inference nothing hands the policy `observation.contact_point`: this step makes it. At each
+episode start (per env of a vectorised eval) it estimates the anchor c~ in the object frame from the
+raw RGB-D view (`anchor.estimate_anchor`: retrieval from the affordance memory + contact transfer),
+and latches the object's first pose as the target frame of single-object tasks. On every frame it
+then writes
+
+    observation.contact_point = T_t c~          (B, 3), T_t = observation.object_pose (tracked)
+    observation.target_pose   = T_0             (B, 7), only when the observation has none
+
+in the point-cloud frame, in metres (it runs before the normalizers). The policy carries the contact
+point into the affordance trajectory with its own pose model. Keys already present (datasets with
+labels, i.e. training) pass through untouched, so training costs nothing here.
+
+Episode starts. `lerobot-rollout` calls `reset()`; `lerobot-eval` never resets processors, so the step
+also starts a new episode for env b when `observation.episode_step[b] == 0` (envs of this package hand
+it over), or, when an env has no such key, when the object pose jumps by more than
+`episode_start_jump` metres between consecutive calls (an env reset teleports the object).
+
+The memory lives in the step's state (safetensors in the checkpoint); its task labels and encoder
+name in the step's JSON config.
+"""
+
+import logging
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+from lerobot.configs.types import PipelineFeatureType, PolicyFeature
+from lerobot.lerobot_types import TransitionKey
+from lerobot.processor import ProcessorStep, ProcessorStepRegistry
+from torch import Tensor
+
+from ..constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
+from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, RGBDView, batched, estimate_anchor, rgbd_view
+from .memory import STATE_KEYS, AffordanceMemory
+from .se3 import check_pose, pose_apply
+
+logger = logging.getLogger(__name__)
+
+ANCHOR_STEP_NAME = "affordtraj_anchor"
+
+
+@ProcessorStepRegistry.register(name=ANCHOR_STEP_NAME)
+@dataclass
+class AffordTrajAnchorStep(ProcessorStep):
+    """Per-episode anchor contact point and target frame (module docstring).
+
+    Attributes:
+        produce_contact: Write `observation.contact_point` (conditionings that read it).
+        produce_target_pose: Write `observation.target_pose` = the first pose (pose-trajectory conditionings).
+        mode: "perception" (retrieval + correspondence + depth) or "privileged" (retrieval, then the
+            demo's object-frame contact; simulation only).
+        camera: Camera name whose `observation.images.<cam>`, `<cam>_depth`, `<cam>_mask` or
+            `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world` keys are read.
+        target_segmentation_ids: Ids of the target object in `<cam>_segmentation` (when no `<cam>_mask`).
+        image_encoder, image_encoder_path: Retrieval embedding backend ("color_shape" | "clip") and
+            its local weights directory. Must be the encoder the memory was built with.
+        matcher, matcher_path: Correspondence backend ("sift_ransac" | "dinov2") and its weights directory.
+        transfer_fallback: "memory_contact" (warn, use the retrieved demo's contact) or "error".
+        task: Task label to retrieve with; None uses the transition's `task` (the env's description).
+        episode_start_jump: Pose jump (m) that marks an episode start when no `episode_step` key is
+            present; 0 disables.
+        camera_intrinsics, camera_cam_to_world: Static calibration used when the observation carries none.
+        memory_tasks, memory_encoder: The memory's task labels and encoder (its tensors are the state).
+    """
+
+    produce_contact: bool = True
+    produce_target_pose: bool = True
+    mode: str = "perception"
+    camera: str | None = None
+    target_segmentation_ids: list[int] | None = None
+    image_encoder: str = "color_shape"
+    image_encoder_path: str | None = None
+    matcher: str = "sift_ransac"
+    matcher_path: str | None = None
+    transfer_fallback: str = "memory_contact"
+    task: str | None = None
+    episode_start_jump: float = 0.05
+    camera_intrinsics: list[list[float]] | None = None
+    camera_cam_to_world: list[list[float]] | None = None
+    memory_tasks: list[str] = field(default_factory=list)
+    memory_encoder: str = ""
+
+    def __post_init__(self):
+        if self.mode not in ANCHOR_MODES:
+            raise ValueError(f"affordtraj_anchor.mode={self.mode!r}: use one of {ANCHOR_MODES}.")
+        if self.transfer_fallback not in TRANSFER_FALLBACKS:
+            raise ValueError(f"affordtraj_anchor.transfer_fallback={self.transfer_fallback!r}: use {TRANSFER_FALLBACKS}.")
+        self.memory = AffordanceMemory(tasks=list(self.memory_tasks), encoder=self.memory_encoder)
+        self._encoder = self._matcher = None
+        self.reset()
+
+    # ----- state -----
+    def set_memory(self, memory: AffordanceMemory) -> None:
+        self.memory = memory
+        self.memory_tasks, self.memory_encoder = list(memory.tasks), memory.encoder
+
+    def reset(self) -> None:
+        """Forget every episode (lerobot-rollout calls this between episodes)."""
+        self._anchors: list[Anchor | None] = []
+        self._first_pose: list[Tensor | None] = []
+        self._last_pose: Tensor | None = None
+
+    @property
+    def anchors(self) -> list[Anchor | None]:
+        """The current episode's anchor per env (read-only view for logs and tests)."""
+        return list(self._anchors)
+
+    def get_config(self) -> dict[str, Any]:
+        keys = [
+            "produce_contact", "produce_target_pose", "mode", "camera", "target_segmentation_ids",
+            "image_encoder", "image_encoder_path", "matcher", "matcher_path", "transfer_fallback", "task",
+            "episode_start_jump", "camera_intrinsics", "camera_cam_to_world", "memory_tasks", "memory_encoder",
+        ]
+        return {k: getattr(self, k) for k in keys}
+
+    def state_dict(self) -> dict[str, Tensor]:
+        if len(self.memory) == 0:
+            return {}
+        return {f"memory.{k}": v.contiguous().cpu() for k, v in self.memory.state_dict().items()}
+
+    def load_state_dict(self, state: dict[str, Tensor]) -> None:
+        if not state:
+            return
+        tensors = {k.removeprefix("memory."): v for k, v in state.items() if k.startswith("memory.")}
+        if set(tensors) != set(STATE_KEYS):
+            raise ValueError(f"affordtraj_anchor state has {sorted(tensors)}, expected {list(STATE_KEYS)}.")
+        self.memory = AffordanceMemory.from_state_dict(self.memory_tasks, self.memory_encoder, tensors)
+
+    def transform_features(
+        self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
+    ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
+        return features
+
+    # ----- backends (built lazily: none is needed in training) -----
+    def _backends(self):
+        if self._encoder is None:
+            from .image_encoders import make_image_encoder
+            from .transfer import make_matcher
+
+            if self.memory.encoder and self.memory.encoder != self.image_encoder:
+                raise ValueError(
+                    f"the affordance memory was built with image encoder {self.memory.encoder!r} but the step "
+                    f"uses {self.image_encoder!r}: rebuild the memory or set image_encoder={self.memory.encoder!r}."
+                )
+            self._encoder = make_image_encoder(self.image_encoder, self.image_encoder_path)
+            self._matcher = make_matcher(self.matcher, self.matcher_path) if self.mode == "perception" else None
+        return self._encoder, self._matcher
+
+    # ----- the step -----
+    def __call__(self, transition):
+        obs = transition.get(TransitionKey.OBSERVATION) or {}
+        need_contact = self.produce_contact and OBS_CONTACT_POINT not in obs
+        need_target = self.produce_target_pose and OBS_TARGET_POSE not in obs
+        if not (need_contact or need_target):
+            return transition
+        if OBS_OBJECT_POSE not in obs:
+            raise ValueError(
+                f"affordtraj_anchor needs '{OBS_OBJECT_POSE}' (the tracked pose of the manipulated object) to "
+                f"produce {[k for k, n in ((OBS_CONTACT_POINT, need_contact), (OBS_TARGET_POSE, need_target)) if n]}."
+            )
+        pose = batched(torch.as_tensor(obs[OBS_OBJECT_POSE], dtype=torch.float32).cpu(), 1)
+        if pose.ndim != 2:
+            raise ValueError(
+                f"affordtraj_anchor got '{OBS_OBJECT_POSE}' of shape {tuple(pose.shape)} (a training batch?): "
+                f"datasets must carry '{OBS_CONTACT_POINT}' and '{OBS_TARGET_POSE}' labels."
+            )
+        check_pose(pose, OBS_OBJECT_POSE)
+        starts = self._episode_starts(obs, pose)
+        if any(starts):
+            tasks = self._tasks(transition, pose.shape[0])
+            for b in np.flatnonzero(starts):
+                self._start_episode(int(b), obs, pose, tasks[b])
+        self._last_pose = pose.clone()
+        out = dict(obs)
+        if need_contact:
+            c_obj = torch.stack([torch.as_tensor(a.contact_in_object, dtype=torch.float32) for a in self._anchors])
+            out[OBS_CONTACT_POINT] = pose_apply(pose, c_obj)
+        if need_target:
+            out[OBS_TARGET_POSE] = torch.stack(self._first_pose)
+        new = dict(transition)
+        new[TransitionKey.OBSERVATION] = out
+        return new
+
+    def _episode_starts(self, obs: dict, pose: Tensor) -> list[bool]:
+        b = pose.shape[0]
+        if len(self._anchors) != b:
+            self._anchors, self._first_pose = [None] * b, [None] * b
+            return [True] * b
+        if OBS_EPISODE_STEP in obs:
+            step = torch.as_tensor(obs[OBS_EPISODE_STEP]).reshape(b, -1)[:, 0].cpu()
+            return (step < 0.5).tolist()
+        if self.episode_start_jump > 0 and self._last_pose is not None:
+            jump = (pose[:, :3] - self._last_pose[:, :3]).norm(dim=-1)
+            return (jump > self.episode_start_jump).tolist()
+        return [False] * b
+
+    def _tasks(self, transition, b: int) -> list[str]:
+        if self.task is not None:
+            return [self.task] * b
+        task = (transition.get(TransitionKey.COMPLEMENTARY_DATA) or {}).get("task")
+        if task is None:
+            raise ValueError("affordtraj_anchor: the transition has no 'task'; set the step's `task` field.")
+        return [task] * b if isinstance(task, str) else list(task)
+
+    def _start_episode(self, b: int, obs: dict, pose: Tensor, task: str) -> None:
+        self._first_pose[b] = pose[b].clone()
+        if not self.produce_contact:
+            return
+        view = self._view(obs, b) if self.camera else None
+        encoder, matcher = self._backends() if view is not None else (None, None)
+        anchor = estimate_anchor(
+            self.memory, task, pose[b].numpy(), view, encoder, matcher, self.mode, self.transfer_fallback
+        )
+        self._anchors[b] = anchor
+        c_world = pose_apply(pose[b], torch.as_tensor(anchor.contact_in_object, dtype=torch.float32))
+        logger.info(
+            "affordtraj anchor: episode start env=%d task=%r entry=%d similarity=%.3f method=%s "
+            "contact=[%.4f, %.4f, %.4f] first_pose=[%s]",
+            b, task, anchor.entry, anchor.similarity, anchor.method, *c_world.tolist(),
+            ", ".join(f"{v:.4f}" for v in pose[b].tolist()),
+        )
+
+    def _view(self, obs: dict, b: int) -> RGBDView:
+        return rgbd_view(
+            obs, self.camera, b, self.target_segmentation_ids, need_depth=self.mode == "perception",
+            intrinsics=self.camera_intrinsics, cam_to_world=self.camera_cam_to_world,
+        )

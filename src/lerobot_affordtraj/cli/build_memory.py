@@ -1,0 +1,108 @@
+"""`affordtraj-build-memory`: the affordance memory M = {(l, c, z, T)} from a LeRobotDataset with RGB-D.
+
+One entry per episode, from the episode's first frame (what the policy sees at an episode start, when
+it retrieves): task label l = the episode's task string; contact point c = the frame's
+`observation.contact_point` label carried into the object frame with `observation.object_pose`
+(datasets define the label per task at the demo's contact event — ManiSkill: the TCP position when the
+gripper first closes on / touches the object — and carry it with the object, so it is the same object-
+frame point in every frame); appearance embedding z of the object crop (mask from `<cam>_mask` or
+`<cam>_segmentation` + ids); pose T; plus the crop and the contact pixel for contact transfer.
+
+    affordtraj-build-memory --dataset.repo_id=local/pushcube --dataset.root=data/pushcube \
+        --camera=base_camera --target_segmentation_ids='[18]' --output=outputs/memory.safetensors
+
+then train with `--policy.affordance_memory_path=outputs/memory.safetensors`: the memory is stored in the
+checkpoint's `affordtraj_anchor` step state.
+"""
+
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import draccus
+from tqdm import tqdm
+
+from ..affordance.anchor import memory_entry_from_view, rgbd_view
+from ..affordance.image_encoders import make_image_encoder
+from ..affordance.memory import AffordanceMemory, save_memory
+from ..constants import OBS_CONTACT_POINT, OBS_OBJECT_POSE
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class MemoryDatasetConfig:
+    """Args:
+    repo_id: Dataset repo id.
+    root: Local dataset directory (None: LeRobot's cache).
+    episodes: Episodes to take (None: all).
+    """
+
+    repo_id: str = "local/affordtraj"
+    root: str | None = None
+    episodes: list[int] | None = None
+
+
+@dataclass
+class BuildMemoryConfig:
+    """Args:
+    dataset: Which dataset and episodes.
+    camera: Camera name (`observation.images.<camera>` etc., see `constants.CameraKeys`).
+    target_segmentation_ids: Target-object ids in `<camera>_segmentation` (when there is no `<camera>_mask`).
+    image_encoder: "color_shape" (no weights) or "clip".
+    image_encoder_path: Local CLIP weights directory (for "clip").
+    crop_size: Side of the stored object crops (pixels).
+    output: The memory file to write (safetensors).
+    overwrite: Replace an existing `output` (refused otherwise).
+    """
+
+    dataset: MemoryDatasetConfig = field(default_factory=MemoryDatasetConfig)
+    camera: str = "top"
+    target_segmentation_ids: list[int] | None = None
+    image_encoder: str = "color_shape"
+    image_encoder_path: str | None = None
+    crop_size: int = 128
+    output: str = "outputs/affordance_memory.safetensors"
+    overwrite: bool = False
+
+
+def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, encoder, crop_size: int = 128,
+                              episodes=None) -> AffordanceMemory:
+    """One memory entry per episode (first frame) of a loaded `LeRobotDataset` (module docstring)."""
+    for key in (OBS_CONTACT_POINT, OBS_OBJECT_POSE):
+        if key not in dataset.meta.features:
+            raise ValueError(f"the dataset has no '{key}' feature: the memory needs contact labels and object poses.")
+    memory = AffordanceMemory()
+    episodes = range(dataset.meta.total_episodes) if episodes is None else episodes
+    for ep in tqdm(list(episodes), desc="affordance memory", unit="episode"):
+        item = dataset[int(dataset.meta.episodes[int(ep)]["dataset_from_index"])]
+        view = rgbd_view(item, camera, 0, target_segmentation_ids, need_depth=False)
+        entry = memory_entry_from_view(
+            view, item[OBS_CONTACT_POINT].numpy(), item[OBS_OBJECT_POSE].numpy(), encoder, crop_size
+        )
+        memory.add(item["task"], encoder=encoder.name, **entry)
+    return memory
+
+
+@draccus.wrap()
+def main(cfg: BuildMemoryConfig) -> None:
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    logging.basicConfig(level=logging.INFO)
+    output = Path(cfg.output)
+    if output.exists() and not cfg.overwrite:
+        raise FileExistsError(f"{output} exists; pass --overwrite=true to replace it.")
+    dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
+    encoder = make_image_encoder(cfg.image_encoder, cfg.image_encoder_path)
+    memory = build_memory_from_dataset(
+        dataset, cfg.camera, cfg.target_segmentation_ids, encoder, cfg.crop_size, cfg.dataset.episodes
+    )
+    output.parent.mkdir(parents=True, exist_ok=True)
+    save_memory(memory, output)
+    per_task = {t: int((memory.task_index == i).sum()) for i, t in enumerate(memory.tasks)}
+    print(f"wrote {output}: {len(memory)} entries, encoder {memory.encoder!r}, per task {per_task}")
+    print(f"train with: --policy.affordance_memory_path={output} --policy.anchor_camera={cfg.camera}")
+
+
+if __name__ == "__main__":
+    main()

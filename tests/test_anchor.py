@@ -1,0 +1,193 @@
+"""The `affordtraj_anchor` preprocessor step: retrieval + transfer at episode starts, per-episode state,
+the memory file and command, and its bad-input behaviour."""
+
+import logging
+
+import numpy as np
+import pytest
+import torch
+from lerobot.lerobot_types import TransitionKey
+
+from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
+from lerobot_affordtraj.affordance.memory import load_memory, save_memory
+from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
+from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
+
+
+def scene_observation(seed: int, t: int = 0, camera: bool = True) -> tuple[SyntheticScene, dict]:
+    """A batch-1 observation of a fresh scene (what preprocess_observation hands the preprocessor)."""
+    scene = SyntheticScene.sample(np.random.default_rng(seed))
+    frame = scene.frame(t, scene.ee0, 64, camera=camera)
+    obs = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)).unsqueeze(0) for k, v in frame.items()}
+    if camera:
+        obs["observation.images.top"] = obs["observation.images.top"].permute(0, 3, 1, 2) / 255.0
+    obs[OBS_EPISODE_STEP] = torch.tensor([[float(t)]])
+    return scene, obs
+
+
+def run_step(step, obs, task=SYNTHETIC_TASK):
+    out = step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: {"task": [task]}})
+    return out[TransitionKey.OBSERVATION]
+
+
+def make_step(memory_file, **kwargs):
+    step = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX], **kwargs)
+    step.set_memory(load_memory(memory_file))
+    return step
+
+
+def test_memory_file_round_trip(memory_file, tmp_path):
+    memory = load_memory(memory_file)
+    assert memory.tasks == [SYNTHETIC_TASK] and memory.encoder == "color_shape" and len(memory) == 3
+    save_memory(memory, tmp_path / "copy.safetensors")
+    again = load_memory(tmp_path / "copy.safetensors")
+    for key, value in memory.state_dict().items():
+        assert torch.equal(value, again.state_dict()[key])
+    with pytest.raises(FileNotFoundError, match="affordtraj-build-memory"):
+        load_memory(tmp_path / "missing.safetensors")
+
+
+def test_build_memory_refuses_to_overwrite(camera_dataset, memory_file, tmp_path):
+    import subprocess
+
+    from conftest import BIN, offline_env
+
+    proc = subprocess.run(
+        [str(BIN / "affordtraj-build-memory"), f"--dataset.repo_id={camera_dataset.repo_id}",
+         f"--dataset.root={camera_dataset.root}", f"--output={memory_file}", f"--target_segmentation_ids=[{SEG_BOX}]"],
+        env=offline_env(tmp_path), capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode != 0 and "--overwrite=true" in proc.stderr
+
+
+def test_perception_anchor_transfers_the_contact_to_new_scenes(memory_file):
+    """Retrieval + SIFT/RANSAC transfer + depth back-projection on unseen scenes (other poses)."""
+    step = make_step(memory_file)
+    errors = []
+    for seed in range(100, 106):
+        scene, obs = scene_observation(seed)
+        out = run_step(step, obs)
+        assert step.anchors[0].method == "transfer"
+        errors.append(float(np.linalg.norm(out[OBS_CONTACT_POINT][0].numpy() - scene.contact(0))))
+        torch.testing.assert_close(out[OBS_TARGET_POSE][0], obs[OBS_OBJECT_POSE][0])
+    print(f"perception anchor error over 6 scenes: mean {np.mean(errors) * 1000:.2f} mm, max {np.max(errors) * 1000:.2f} mm")
+    assert max(errors) < 0.005  # 5 mm on a 10 cm box seen at 0.6 m (about 2.5 px)
+
+
+def test_privileged_anchor_is_the_demo_contact_carried_by_the_pose(memory_file):
+    step = make_step(memory_file, mode="privileged")
+    scene, obs = scene_observation(7)
+    out = run_step(step, obs)
+    np.testing.assert_allclose(out[OBS_CONTACT_POINT][0].numpy(), scene.contact(0), atol=1e-5)
+    # No camera at all: the task's medoid demo contact.
+    step = AffordTrajAnchorStep(mode="privileged")
+    step.set_memory(load_memory(memory_file))
+    _, obs = scene_observation(8, camera=False)
+    run_step(step, obs)
+    assert step.anchors[0].method == "medoid"
+
+
+def test_contact_follows_the_object_and_episodes_do_not_leak(memory_file):
+    step = make_step(memory_file, mode="privileged")
+    scene, obs = scene_observation(11, t=0)
+    run_step(step, obs)
+    first_anchor = step.anchors[0]
+    for t in (1, 5):  # within the episode: the same anchor, carried by the current pose
+        _, obs_t = scene_observation(11, t=t)
+        out = run_step(step, obs_t)
+        assert step.anchors[0] is first_anchor
+        np.testing.assert_allclose(out[OBS_CONTACT_POINT][0].numpy(), scene.contact(t), atol=1e-5)
+        np.testing.assert_allclose(out[OBS_TARGET_POSE][0].numpy(), scene.pose(0), atol=1e-6)
+    # episode_step == 0 starts a new episode: new anchor, new target frame.
+    other, obs2 = scene_observation(12, t=0)
+    out = run_step(step, obs2)
+    assert step.anchors[0] is not first_anchor
+    np.testing.assert_allclose(out[OBS_TARGET_POSE][0].numpy(), other.pose(0), atol=1e-6)
+    # Without episode_step, a pose jump marks the start; reset() forgets everything.
+    _, obs3 = scene_observation(13, t=3)
+    del obs3[OBS_EPISODE_STEP]
+    out = run_step(step, obs3)
+    np.testing.assert_allclose(out[OBS_TARGET_POSE][0].numpy(), obs3[OBS_OBJECT_POSE][0].numpy())
+    step.reset()
+    assert step.anchors == []
+
+
+def test_batched_envs_restart_independently(memory_file):
+    step = make_step(memory_file, mode="privileged")
+    scenes = [scene_observation(s) for s in (21, 22)]
+    obs = {k: torch.cat([scenes[0][1][k], scenes[1][1][k]]) for k in scenes[0][1]}
+    step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: {"task": [SYNTHETIC_TASK] * 2}})
+    kept = step.anchors[1]
+    restarted = scene_observation(23)[1]
+    obs = {k: torch.cat([restarted[k], scene_observation(22, t=1)[1][k]]) for k in obs}
+    step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: {"task": [SYNTHETIC_TASK] * 2}})
+    assert step.anchors[1] is kept
+
+
+def test_labels_pass_through_untouched(memory_file):
+    step = make_step(memory_file)
+    _, obs = scene_observation(3)
+    obs[OBS_CONTACT_POINT] = torch.ones(1, 3)
+    obs[OBS_TARGET_POSE] = torch.tensor([[0.0, 0, 0, 1, 0, 0, 0]])
+    out = run_step(step, obs)
+    assert out[OBS_CONTACT_POINT] is obs[OBS_CONTACT_POINT] and step.anchors == []
+
+
+# ---------- bad input ----------
+
+
+@pytest.mark.parametrize(
+    "pose, match",
+    [([0.0, 0, 0, float("nan"), 0, 0, 0], "NaN"), ([0.0, 0, 0, 2, 0, 0, 0], "non-unit quaternions")],
+)
+def test_bad_poses_are_refused(memory_file, pose, match):
+    step = make_step(memory_file)
+    _, obs = scene_observation(1)
+    obs[OBS_OBJECT_POSE] = torch.tensor([pose])
+    with pytest.raises(ValueError, match=match):
+        run_step(step, obs)
+
+
+def test_empty_mask_unknown_task_and_missing_keys(memory_file):
+    step = make_step(memory_file)
+    _, obs = scene_observation(1)
+    with pytest.raises(ValueError, match="Task 'pour water' has no entry.*known tasks"):
+        run_step(step, obs, task="pour water")
+    step.reset()
+    empty = dict(obs, **{"observation.top_segmentation": torch.zeros_like(obs["observation.top_segmentation"])})
+    with pytest.raises(ValueError, match="empty object mask"):
+        run_step(step, empty)
+    step.reset()
+    with pytest.raises(ValueError, match="observation.top_depth"):
+        run_step(step, {k: v for k, v in obs.items() if k != "observation.top_depth"})
+    step.reset()
+    with pytest.raises(ValueError, match="observation.object_pose"):
+        run_step(step, {k: v for k, v in obs.items() if k != OBS_OBJECT_POSE})
+    no_memory = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX])
+    with pytest.raises(ValueError, match="memory is empty.*affordtraj-build-memory"):
+        run_step(no_memory, obs)
+
+
+def test_zero_depth_at_the_match_falls_back_or_raises(memory_file, caplog):
+    _, obs = scene_observation(5)
+    holes = dict(obs, **{"observation.top_depth": torch.zeros_like(obs["observation.top_depth"])})
+    step = make_step(memory_file)
+    with caplog.at_level(logging.WARNING):
+        out = run_step(step, holes)
+    assert step.anchors[0].method == "memory_contact" and "zero/invalid depth" in caplog.text
+    assert torch.isfinite(out[OBS_CONTACT_POINT]).all()
+    strict = make_step(memory_file, transfer_fallback="error")
+    with pytest.raises(ValueError, match="zero/invalid depth at the matched pixel"):
+        run_step(strict, holes)
+
+
+def test_step_state_round_trips_through_safetensors(memory_file, tmp_path):
+    from lerobot.processor import PolicyProcessorPipeline
+
+    step = make_step(memory_file)
+    PolicyProcessorPipeline(steps=[step], name="pre").save_pretrained(tmp_path)
+    loaded = PolicyProcessorPipeline.from_pretrained(tmp_path, config_filename="pre.json").steps[0]
+    assert isinstance(loaded, AffordTrajAnchorStep)
+    for key, value in step.state_dict().items():
+        assert torch.equal(value, loaded.state_dict()[key])
+    assert loaded.memory.tasks == [SYNTHETIC_TASK]
