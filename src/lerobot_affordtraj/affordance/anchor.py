@@ -28,7 +28,6 @@ import torch
 from ..constants import CameraKeys
 from .memory import AffordanceMemory
 from .se3 import pose_apply, pose_inverse
-from .transfer import back_project, crop_object
 
 logger = logging.getLogger(__name__)
 
@@ -85,6 +84,8 @@ def memory_entry_from_view(
         object_pose: (7,) the object's world pose at that frame.
         encoder: an `ImageEncoder`.
     """
+    from .transfer import crop_object  # OpenCV: imported only when used (the plugin import stays light)
+
     crop, crop_mask, box = crop_object(view.rgb, view.mask, size=crop_size)
     pose = torch.as_tensor(np.asarray(object_pose), dtype=torch.float32)
     contact = torch.as_tensor(np.asarray(contact_world), dtype=torch.float32)
@@ -122,6 +123,8 @@ def estimate_anchor(
         ValueError: empty memory / unknown task, empty object mask, no view in perception mode, and
             (with transfer_fallback="error") correspondence or depth failures.
     """
+    from .transfer import back_project, crop_object
+
     if mode not in ANCHOR_MODES:
         raise ValueError(f"anchor mode {mode!r} is not one of {ANCHOR_MODES}.")
     if view is None:
