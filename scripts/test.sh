@@ -2,5 +2,7 @@
 # The project's test command: set up (if needed) and run the whole test suite. Extra args go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh dev
+# The ManiSkill3 tests render on the CPU: Mesa >= 23 llvmpipe on Debian 12 (no-op elsewhere / with a GPU).
+bash scripts/install_cpu_rendering.sh
+bash scripts/setup.sh dev,sim
 exec .venv/bin/python -m pytest -q "$@"

@@ -87,3 +87,16 @@ def test_bad_arguments():
 def test_deterministic():
     xyz, rgb = _cloud(1000)
     np.testing.assert_array_equal(prepare_point_cloud(xyz, rgb, 64), prepare_point_cloud(xyz, rgb, 64))
+
+
+def test_segment_quota_keeps_a_small_object_resolved():
+    rng = np.random.default_rng(0)
+    table = np.column_stack([rng.uniform(-0.5, 0.5, 5000), rng.uniform(-0.5, 0.5, 5000), np.zeros(5000)])
+    cube = rng.uniform(-0.02, 0.02, (80, 3)) + [0.1, 0.1, 0.02]
+    xyz = np.concatenate([table, cube])
+    seg = np.concatenate([np.zeros(5000, int), np.full(80, 18)])
+    plain = prepare_point_cloud(xyz, None, 128, segmentation=seg)
+    quota = prepare_point_cloud(xyz, None, 128, segmentation=seg, segment_quota={18: 40})
+    near = lambda pc: int((np.abs(pc[:, :3] - [0.1, 0.1, 0.02]).max(1) <= 0.0201).sum())  # noqa: E731
+    assert near(quota) >= 40 > near(plain)
+    assert quota.shape == (128, 6) and len(np.unique(quota[:, :3], axis=0)) == 128  # no duplicates

@@ -109,9 +109,14 @@ def test_wrong_point_cloud_shape_names_key_and_fix(synthetic_dataset):
 def test_missing_input_at_inference_names_key(synthetic_dataset):
     policy, pre, _ = make_tiny_policy(synthetic_dataset)
     obs = frame_observation(synthetic_dataset, 0)
-    del obs[OBS_CONTACT_POINT]
+    batch = pre(obs)
+    del batch[OBS_CONTACT_POINT]
     with pytest.raises(ValueError, match=r"needs 'observation\.contact_point'"):
-        policy.select_action(pre(obs))
+        policy.select_action(batch)
+    # Through the preprocessor the anchor step tries to make it, and says what is missing for that.
+    del obs[OBS_CONTACT_POINT]
+    with pytest.raises(ValueError, match="memory is empty.*affordtraj-build-memory"):
+        pre({**obs, "task": "reach"})
 
 
 def test_dataset_lacking_required_feature_names_key_and_fix(synthetic_dataset):

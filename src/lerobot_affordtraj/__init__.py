@@ -12,6 +12,7 @@ from .processor_affordtraj import (
     AffordTrajGeometryNormalizerStep,
     make_affordtraj_pre_post_processors,
 )
+from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)
 from .sim.synthetic_env import SyntheticEnvConfig
 
 __all__ = [

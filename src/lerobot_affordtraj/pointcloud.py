@@ -56,6 +56,7 @@ def prepare_point_cloud(
     valid_mask: np.ndarray | None = None,
     segmentation: np.ndarray | None = None,
     keep_segmentation_ids: Sequence[int] | None = None,
+    segment_quota: dict[int, int] | None = None,
     seed: int = 0,
 ) -> np.ndarray:
     """Turn a raw cloud into the policy's fixed-size (num_points, 6) [x y z r g b] float32 cloud
@@ -69,6 +70,10 @@ def prepare_point_cloud(
         valid_mask: (M,) bool, False for points to drop (e.g. ManiSkill's w == 0, zero depth).
         segmentation: (M,) integer ids per point.
         keep_segmentation_ids: keep only points whose id is in this list (needs `segmentation`).
+        segment_quota: {id: k}: up to k points of segment `id` are sampled (FPS) from that segment alone
+            before the rest of the cloud fills the remaining points. Farthest point sampling spreads
+            points by space, so a small object next to large surfaces would otherwise get very few;
+            the quota keeps it resolved (e.g. the manipulated cube in ManiSkill). Needs `segmentation`.
         seed: Seed of the resampling used when fewer than N valid points remain.
     Returns:
         (N, 6) float32. With M' >= N valid points: a farthest point sample (deterministic). With
@@ -125,7 +130,23 @@ def prepare_point_cloud(
             "the workspace box and the segmentation ids."
         )
     points = np.concatenate([xyz[idx], colours[idx]], axis=1)
-    if idx.size >= num_points:
+    if segment_quota and idx.size >= num_points:
+        if segmentation is None:
+            raise ValueError("prepare_point_cloud: `segment_quota` needs `segmentation`.")
+        seg_kept = np.asarray(segmentation).reshape(-1)[idx]
+        reserved = []
+        for seg_id, quota in segment_quota.items():
+            members = np.flatnonzero(seg_kept == seg_id)
+            take = min(int(quota), members.size)
+            if take > 0:
+                reserved.append(members[farthest_point_sample(points[members, :3], take)])
+        reserved = np.concatenate(reserved) if reserved else np.zeros(0, np.int64)
+        if reserved.size > num_points:
+            raise ValueError(f"prepare_point_cloud: segment quotas ({reserved.size}) exceed num_points={num_points}.")
+        rest = np.setdiff1d(np.arange(idx.size), reserved)
+        fill = rest[farthest_point_sample(points[rest, :3], num_points - reserved.size)] if num_points > reserved.size else rest[:0]
+        chosen = np.concatenate([reserved, fill])
+    elif idx.size >= num_points:
         chosen = farthest_point_sample(points[:, :3], num_points)
     else:
         logger.warning(

@@ -101,7 +101,7 @@ def memory_entry_from_view(
 
 def medoid_entry(memory: AffordanceMemory, task: str) -> int:
     """Row of the task's entry whose object-frame contact is closest to all the others'."""
-    memory.retrieve(task, memory.embedding[0])  # raises the standard errors for empty memory / unknown task
+    memory.check_task(task)
     rows = torch.nonzero(memory.task_index == memory.tasks.index(task)).reshape(-1)
     contacts = memory.contact[rows]
     return int(rows[torch.cdist(contacts, contacts).sum(1).argmin()])
@@ -127,6 +127,7 @@ def estimate_anchor(
 
     if mode not in ANCHOR_MODES:
         raise ValueError(f"anchor mode {mode!r} is not one of {ANCHOR_MODES}.")
+    memory.check_task(task)
     if view is None:
         if mode == "perception":
             raise ValueError(

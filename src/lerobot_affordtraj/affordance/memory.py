@@ -67,18 +67,23 @@ class AffordanceMemory:
         self.crop = cat(self.crop, crop_t)
         self.contact_pixel = cat(self.contact_pixel, torch.as_tensor(contact_pixel, dtype=torch.float32).reshape(1, 2))
 
+    def check_task(self, task: str) -> None:
+        """Raise ValueError when the memory is empty or has no entry for `task` (names the known tasks)."""
+        if len(self) == 0:
+            raise ValueError(
+                "The affordance memory is empty: build it with `affordtraj-build-memory` from demonstrations "
+                "and train with --policy.affordance_memory_path=<file>."
+            )
+        if task not in self.tasks:
+            raise ValueError(f"Task {task!r} has no entry in the affordance memory; known tasks: {self.tasks}.")
+
     def retrieve(self, task: str, embedding: Tensor) -> tuple[int, float]:
         """Index and cosine similarity of the nearest entry of `task` to `embedding` (D,).
 
         Raises:
             ValueError: empty memory, or a task with no entry (names the known tasks).
         """
-        if len(self) == 0:
-            raise ValueError(
-                "The affordance memory is empty: build it with `affordtraj-build-memory` from demonstrations."
-            )
-        if task not in self.tasks:
-            raise ValueError(f"Task {task!r} has no entry in the affordance memory; known tasks: {self.tasks}.")
+        self.check_task(task)
         rows = torch.nonzero(self.task_index == self.tasks.index(task)).reshape(-1)
         query = torch.nn.functional.normalize(torch.as_tensor(embedding, dtype=torch.float32).reshape(-1), dim=0)
         sims = self.embedding[rows] @ query

@@ -1,0 +1,212 @@
+"""`affordtraj-quickstart`: the whole loop on ManiSkill3 PushCube, on this machine, in one command.
+
+    affordtraj-quickstart                         # AffordTrajDP (conditioning=full)
+    affordtraj-quickstart --conditioning=dp3      # the DP3 baseline: same demos, same eval seeds
+
+1. scripted PushCube demos -> LeRobotDataset (`affordtraj-maniskill-demos`; reused when present),
+2. the affordance memory from their first frames (`affordtraj-build-memory`),
+3. `lerobot-train --policy.type=affordtraj --policy.preset=small` (the real CLI),
+4. `lerobot-eval --env.type=maniskill` on `eval_episodes` held-out seeds (from `eval_seed`, disjoint from
+   the demo seeds),
+5. prints the success rate with a 95 % Wilson interval, where the videos are, and a plot
+   (training loss and per-episode success), and writes `summary.json`.
+"""
+
+import json
+import logging
+import math
+import re
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import draccus
+import numpy as np
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass
+class QuickstartConfig:
+    """Args:
+    task: ManiSkill task (a scripted demonstrator must exist).
+    conditioning: Policy conditioning (full = AffordTrajDP, dp3 = the baseline, or center/contact/traj).
+    num_demos: Demonstrations to generate.
+    demo_seed: First demo seed.
+    steps: Training steps.
+    batch_size: Training batch size.
+    num_workers: Data-loader workers.
+    eval_episodes: Held-out evaluation episodes.
+    eval_seed: First evaluation seed (demo seeds start at demo_seed; keep them disjoint).
+    anchor_mode: "perception" (RGB-D retrieval + transfer at eval; needs env.perception) or "privileged".
+    output_dir: Where data, memory, checkpoints, eval results and the plot go.
+    """
+
+    task: str = "PushCube-v1"
+    conditioning: str = "full"
+    num_demos: int = 30
+    demo_seed: int = 0
+    steps: int = 3000
+    batch_size: int = 64
+    num_workers: int = 2
+    eval_episodes: int = 50
+    eval_seed: int = 10_000
+    anchor_mode: str = "perception"
+    output_dir: str = "outputs/quickstart"
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def parse_losses(log: str) -> list[tuple[int, float]]:
+    """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...")."""
+    scale = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9}
+    pairs = re.findall(r"step:([\d.]+)([KMB]?) .*? loss:([\d.eE+-]+)", log)
+    return [(int(float(n) * scale[u]), float(v)) for n, u, v in pairs]
+
+
+def run_logged(cmd: list[str], log_path: Path) -> str:
+    """Run a CLI, streaming its output to the terminal and to `log_path`; raise with the tail on failure."""
+    print("$ " + " ".join(cmd), flush=True)
+    lines = []
+    with open(log_path, "w") as log, subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
+    ) as proc:
+        for line in proc.stdout:
+            log.write(line)
+            lines.append(line)
+            if "Traceback" not in line and not line.startswith(" "):
+                sys.stdout.write(line)
+        proc.wait()
+    if proc.returncode != 0:
+        raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}); see {log_path}:\n{''.join(lines[-40:])}")
+    return "".join(lines)
+
+
+def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: Path, title: str) -> Path:
+    """Training loss (left) and per-episode success (right) as one PNG (OpenCV)."""
+    import cv2
+
+    w, h, m = 480, 320, 40
+    img = np.full((h, 2 * w, 3), 255, np.uint8)
+    if losses:
+        steps, values = np.array([s for s, _ in losses], float), np.log10(np.array([v for _, v in losses]) + 1e-8)
+        xs = m + (steps - steps.min()) / max(np.ptp(steps), 1) * (w - 2 * m)
+        ys = h - m - (values - values.min()) / max(np.ptp(values), 1e-6) * (h - 2 * m)
+        cv2.polylines(img, [np.stack([xs, ys], 1).astype(np.int32)], False, (180, 80, 20), 2)
+        cv2.putText(img, f"train loss (log10) {values.max():.2f}..{values.min():.2f}, step {int(steps.max())}",
+                    (m, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    n = max(len(successes), 1)
+    cell = (w - 2 * m) / n
+    for i, ok in enumerate(successes):
+        x0 = int(w + m + i * cell)
+        cv2.rectangle(img, (x0, h // 2 - 30), (int(x0 + cell) - 1, h // 2 + 30), (40, 170, 40) if ok else (40, 40, 200), -1)
+    rate = np.mean(successes) if successes else 0.0
+    cv2.putText(img, f"{title}: {sum(successes)}/{len(successes)} = {100 * rate:.0f}% (green = success)",
+                (w + m, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(path), img)
+    return path
+
+
+@draccus.wrap()
+def main(cfg: QuickstartConfig) -> dict:
+    logging.basicConfig(level=logging.INFO)
+    bin_dir = Path(sys.executable).parent
+    out = Path(cfg.output_dir)
+    name = cfg.task.split("-")[0].lower()
+    data, memory_path = out / "data" / name, out / "data" / f"{name}_memory.safetensors"
+    run_dir = out / cfg.conditioning
+    if run_dir.exists():
+        raise FileExistsError(f"{run_dir} exists (an earlier run); move it away or pass another --output_dir.")
+    run_dir.mkdir(parents=True)
+    timings, t_start = {}, time.perf_counter()
+
+    t0 = time.perf_counter()
+    if not data.exists():
+        from ..sim.maniskill.demos import generate_demos
+
+        report = generate_demos(cfg.task, data, cfg.num_demos, cfg.demo_seed)
+        print(f"demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
+              f"{report.failed_seeds})")
+    else:
+        print(f"demos: reusing {data}")
+    meta = json.loads((data / "meta" / "affordtraj_demos.json").read_text())
+    timings["demos_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    if not memory_path.exists():
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        from ..affordance.image_encoders import make_image_encoder
+        from ..affordance.memory import save_memory
+        from .build_memory import build_memory_from_dataset
+
+        memory_data = LeRobotDataset(f"local/{name}_memory", root=f"{data}_memory")
+        memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
+                                           make_image_encoder("color_shape"))
+        save_memory(memory, memory_path)
+    timings["memory_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    train_dir = run_dir / "train"
+    train_cmd = [
+        str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", "--policy.preset=small",
+        f"--policy.conditioning={cfg.conditioning}", f"--dataset.repo_id=local/{name}", f"--dataset.root={data}",
+        f"--steps={cfg.steps}", f"--batch_size={cfg.batch_size}", f"--num_workers={cfg.num_workers}",
+        f"--save_freq={cfg.steps}", "--log_freq=50", "--eval_freq=0", f"--output_dir={train_dir}",
+        f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
+        f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
+        f"--policy.anchor_mode={cfg.anchor_mode}", "--wandb.enable=false",
+    ]
+    train_log = run_logged(train_cmd, run_dir / "train.log")
+    losses = parse_losses(train_log)
+    timings["train_s"] = time.perf_counter() - t0
+    ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
+
+    t0 = time.perf_counter()
+    eval_dir = run_dir / "eval"
+    eval_cmd = [
+        str(bin_dir / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=maniskill", f"--env.task={cfg.task}",
+        f"--env.perception={'true' if cfg.anchor_mode == 'perception' and cfg.conditioning != 'dp3' else 'false'}",
+        f"--eval.n_episodes={cfg.eval_episodes}", "--eval.batch_size=1", f"--seed={cfg.eval_seed}",
+        f"--output_dir={eval_dir}",
+    ]
+    run_logged(eval_cmd, run_dir / "eval.log")
+    timings["eval_s"] = time.perf_counter() - t0
+    info = json.loads((eval_dir / "eval_info.json").read_text())
+    successes = [bool(s) for task in info["per_task"] for s in task["metrics"]["successes"]]
+    k, n = sum(successes), len(successes)
+    lo, hi = wilson_interval(k, n)
+    plot = plot_results(losses, successes, run_dir / "quickstart.png", f"{cfg.task} {cfg.conditioning}")
+    timings["total_s"] = time.perf_counter() - t_start
+    overlap = set(range(cfg.eval_seed, cfg.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
+    summary = {
+        "config": asdict(cfg), "success_rate": k / max(n, 1), "successes": k, "episodes": n,
+        "wilson95": [lo, hi], "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1],
+        "eval_demo_seed_overlap": sorted(overlap), "final_loss": losses[-1][1] if losses else None,
+        "timings_s": timings, "videos": info["overall"].get("video_paths", [])[:3], "plot": str(plot.resolve()),
+        "checkpoint": str(ckpt.resolve()),
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    print(
+        f"\n{cfg.task} [{cfg.conditioning}]: success {k}/{n} = {100 * k / max(n, 1):.1f} % "
+        f"(95 % Wilson interval {100 * lo:.1f}-{100 * hi:.1f} %), {timings['total_s'] / 60:.1f} min total "
+        f"(demos {timings['demos_s']:.0f} s, train {timings['train_s']:.0f} s, eval {timings['eval_s']:.0f} s)\n"
+        f"videos: {eval_dir / 'videos'}\nplot: {plot.resolve()}\nsummary: {(run_dir / 'summary.json').resolve()}"
+    )
+    return summary
+
+
+if __name__ == "__main__":
+    main()

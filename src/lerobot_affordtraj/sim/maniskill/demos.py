@@ -1,0 +1,319 @@
+"""ManiSkill3 demonstrations -> LeRobotDataset v3 (point clouds, poses, contact labels) + a memory dataset.
+
+Demonstrations come from the scripted end-effector solutions (`solutions/`), run directly in the
+evaluation control mode with point-cloud observations: no motion planner (mplib 0.1.1 crashes with
+numpy 2) and no replay, so "planner success" and "replay success" are one number, reported per task
+with the seeds that failed. Observations are `observation.maniskill_frame` — the function the eval env
+uses — so training and evaluation see identical processed observations.
+
+Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_names), `observation.object_pose`,
+`observation.target_pose` (7,), `observation.object_center` (3,), `observation.contact_point` (3,),
+`observation.object_pose_trajectory` (H, 7) and `observation.affordance_trajectory` (H, 3) (the next H
+poses / contact points; the last pose repeats past the episode end), `action`. fps = 20 (ManiSkill's
+control frequency).
+
+Contact label (per task, `CONTACT_EVENTS`): the point where the demonstrator first touches the object —
+"grasp" tasks (PickCube): the TCP position at the first step the gripper closes; "push" tasks (PushCube):
+the TCP position at the first step the object has moved 2 mm; "poke" (PokeCube): the peg head (the tool's
+tip) at the first step the cube has moved 2 mm. It is carried into the object frame at that step and
+then with the object through the whole episode, so every frame's label is the same object-fixed point.
+
+Next to the dataset, `<root>_memory` holds one frame per demo (the first) with the RGB-D camera
+(`observation.images.<cam>`, `<cam>_depth`, `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`),
+the contact label and the pose: the input of `affordtraj-build-memory`. `meta/affordtraj_demos.json`
+records the task spec, demo seeds (evaluation must use disjoint ones), camera parameters and the report.
+"""
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ...constants import (
+    ACTION,
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_CENTER,
+    OBS_OBJECT_POSE,
+    OBS_OBJECT_POSE_TRAJECTORY,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+    OBS_TARGET_POSE,
+    CameraKeys,
+)
+
+logger = logging.getLogger(__name__)
+
+#: How each task's contact label is taken (module docstring).
+CONTACT_EVENTS = {"PickCube-v1": "grasp", "PushCube-v1": "push", "PokeCube-v1": "poke"}
+#: Demo counts of the paper.
+PAPER_DEMO_COUNTS = {
+    "PickCube-v1": 30,
+    "StackCube-v1": 30,
+    "PokeCube-v1": 30,
+    "PushCube-v1": 30,
+    "PegInsertionSide-v1": 50,
+    "PlugCharger-v1": 50,
+}
+POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
+MOVED = 0.002
+
+
+@dataclass
+class DemoReport:
+    """What demo generation did for one task."""
+
+    task: str
+    requested: int
+    succeeded: int = 0
+    attempted: int = 0
+    failed_seeds: list[int] = field(default_factory=list)
+    seeds: list[int] = field(default_factory=list)
+    mean_length: float = 0.0
+    seconds_per_episode: float = 0.0
+    seconds_writing: float = 0.0
+
+
+def _quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, x, y, z = q
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return r @ v
+
+
+def to_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    q = pose[3:] * np.array([1, -1, -1, -1])
+    return _quat_apply(q, point - pose[:3])
+
+
+def from_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
+    return _quat_apply(pose[3:], point) + pose[:3]
+
+
+def tool_point(env, task: str, frame: dict, spec) -> np.ndarray:
+    """The demonstrator's touching point this step: the TCP, or PokeCube's peg head."""
+    if CONTACT_EVENTS[task] == "poke":
+        base = env.maniskill_env
+        peg = np.asarray(base.peg.pose.raw_pose.detach().cpu().numpy()).reshape(7)
+        return from_object_frame(peg, np.array([base.peg_half_length, 0.0, 0.0]))
+    names = list(spec.state_names)
+    i = names.index("tcp_x")
+    return np.asarray(frame["agent_pos"][i : i + 3], np.float64)
+
+
+def contact_step(task: str, actions: np.ndarray, poses: np.ndarray) -> int:
+    """Index of the contact event (module docstring), or -1 when it never happens."""
+    if CONTACT_EVENTS[task] == "grasp":
+        closing = np.flatnonzero(actions[:, -1] < 0)
+        return int(closing[0]) if closing.size else -1
+    moved = np.flatnonzero(np.linalg.norm(poses[:, :3] - poses[0, :3], axis=1) > MOVED)
+    return int(moved[0]) if moved.size else -1
+
+
+def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
+    """Run one scripted demo; return its frames, actions and tool points, or None if it failed."""
+    frame, _ = env.reset(seed=seed)
+    solution.reset(env)
+    frames, actions, tools = [], [], []
+    for _ in range(max_steps):
+        action = solution.act(env)
+        frames.append(frame)
+        actions.append(action)
+        tools.append(tool_point(env, env.task, frame, env.task_spec))
+        frame, _, terminated, truncated, info = env.step(action)
+        if info["is_success"]:
+            return {"frames": frames, "actions": np.stack(actions), "tools": np.stack(tools)}
+        if terminated or truncated:
+            break
+    return None
+
+
+def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
+    """Dataset frames of one successful demo: observations + contact label + future poses/contacts."""
+    frames, actions = episode["frames"], episode["actions"]
+    poses = np.stack([f["object_pose"] for f in frames]).astype(np.float64)
+    k = contact_step(task, actions, poses)
+    if k < 0:
+        raise ValueError(f"{task}: the demo has no contact event ({CONTACT_EVENTS[task]}).")
+    c_obj = to_object_frame(poses[k], episode["tools"][k])
+    contacts = np.stack([from_object_frame(p, c_obj) for p in poses])
+    out = []
+    for t, f in enumerate(frames):
+        future = np.minimum(np.arange(t + 1, t + 1 + horizon), len(frames) - 1)
+        out.append(
+            {
+                OBS_POINTCLOUD: f["pointcloud"],
+                OBS_STATE: f["agent_pos"],
+                OBS_OBJECT_POSE: f["object_pose"],
+                OBS_TARGET_POSE: f["target_pose"],
+                OBS_OBJECT_CENTER: f["object_center"],
+                OBS_CONTACT_POINT: contacts[t].astype(np.float32),
+                OBS_OBJECT_POSE_TRAJECTORY: poses[future].astype(np.float32),
+                OBS_AFFORDANCE_TRAJECTORY: contacts[future].astype(np.float32),
+                ACTION: actions[t].astype(np.float32),
+            }
+        )
+    return out
+
+
+def dataset_features(spec, num_points: int, action_dim: int, horizon: int) -> dict:
+    action_names = (
+        ["dx", "dy", "dz", "gripper"]
+        if action_dim == 4
+        else ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
+    )
+    return {
+        OBS_POINTCLOUD: {"dtype": "float32", "shape": (num_points, 6), "names": None},
+        OBS_STATE: {"dtype": "float32", "shape": (spec.state_dim,), "names": list(spec.state_names)},
+        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+        OBS_TARGET_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+        OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 7), "names": None},
+        OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
+        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names},
+    }
+
+
+def memory_features(camera: str, size: int) -> dict:
+    keys = CameraKeys(camera)
+    return {
+        keys.image: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
+        keys.depth: {"dtype": "float32", "shape": (size, size), "names": None},
+        keys.segmentation: {"dtype": "float32", "shape": (size, size), "names": None},
+        keys.intrinsics: {"dtype": "float32", "shape": (3, 3), "names": None},
+        keys.cam_to_world: {"dtype": "float32", "shape": (4, 4), "names": None},
+        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+    }
+
+
+def generate_demos(
+    task: str,
+    root: str | Path,
+    num_demos: int | None = None,
+    seed: int = 0,
+    num_points: int = 512,
+    horizon: int = 4,
+    max_attempts: int | None = None,
+    repo_id: str | None = None,
+) -> DemoReport:
+    """Write `<root>` (the demo dataset) and `<root>_memory` for `task`; return the report.
+
+    Seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`, default
+    2 x num_demos); failed seeds are reported, never silently replaced without a record.
+    """
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from tqdm import tqdm
+
+    from .env import ManiSkillEnv
+    from .solutions import SOLUTIONS
+
+    if task not in SOLUTIONS or task not in CONTACT_EVENTS:
+        raise ValueError(
+            f"no scripted demonstrator for {task!r} yet (have {sorted(SOLUTIONS)}); StackCube, PegInsertionSide "
+            "and PlugCharger need ManiSkill's motion planner (see the README)."
+        )
+    root, memory_root = Path(root), Path(f"{root}_memory")
+    for path in (root, memory_root):
+        if path.exists():
+            raise FileExistsError(f"{path} exists; demo generation never writes into an existing directory.")
+    num_demos = num_demos or PAPER_DEMO_COUNTS[task]
+    max_attempts = max_attempts or 2 * num_demos
+    env = ManiSkillEnv(task, num_points=num_points, perception=True)
+    spec, camera = env.task_spec, env.perception_camera
+    repo_id = repo_id or f"local/{task.split('-')[0].lower()}"
+    dataset = LeRobotDataset.create(
+        repo_id=repo_id,
+        fps=20,
+        features=dataset_features(spec, num_points, env.action_space.shape[0], horizon),
+        root=root,
+        use_videos=False,
+    )
+    memory = LeRobotDataset.create(
+        repo_id=f"{repo_id}_memory",
+        fps=20,
+        features=memory_features(camera, env.camera_size),
+        root=memory_root,
+        use_videos=False,
+    )
+    solution = SOLUTIONS[task]()
+    report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
+    keys = CameraKeys(camera)
+    with tqdm(total=num_demos, desc=f"{task} demos", unit="demo") as bar:
+        s = seed
+        while report.succeeded < num_demos and report.attempted < max_attempts:
+            t0 = time.perf_counter()
+            episode = record_episode(env, solution, s, spec.max_episode_steps)
+            t_run += time.perf_counter() - t0
+            report.attempted += 1
+            if episode is None:
+                report.failed_seeds.append(s)
+                logger.warning("%s: scripted demo with seed %d failed; it is not in the dataset", task, s)
+            else:
+                t0 = time.perf_counter()
+                frames = label_episode(task, episode, horizon)
+                for frame in frames:
+                    dataset.add_frame({**frame, "task": spec.description})
+                dataset.save_episode()
+                first = episode["frames"][0]
+                memory.add_frame(
+                    {
+                        keys.image: first["pixels"][camera],
+                        **{
+                            getattr(keys, k): np.asarray(first[f"{camera}_{k}"], np.float32)
+                            for k in ("depth", "segmentation", "intrinsics", "cam_to_world")
+                        },
+                        OBS_CONTACT_POINT: frames[0][OBS_CONTACT_POINT],
+                        OBS_OBJECT_POSE: frames[0][OBS_OBJECT_POSE],
+                        "task": spec.description,
+                    }
+                )
+                memory.save_episode()
+                t_write += time.perf_counter() - t0
+                report.succeeded += 1
+                report.seeds.append(s)
+                lengths.append(len(frames))
+                bar.update(1)
+            s += 1
+    source_id = int(getattr(env.maniskill_env, spec.source_actor).per_scene_id.reshape(-1)[0])
+    env.close()
+    dataset.finalize()
+    memory.finalize()
+    report.mean_length = float(np.mean(lengths)) if lengths else 0.0
+    report.seconds_per_episode = t_run / max(report.attempted, 1)
+    report.seconds_writing = t_write / max(report.succeeded, 1)
+    meta = {
+        "task": task,
+        "description": spec.description,
+        "control_mode": env.control_mode,
+        "num_points": num_points,
+        "horizon": horizon,
+        "camera": camera,
+        "camera_size": env.camera_size,
+        "source_segmentation_id": source_id,
+        "contact_event": CONTACT_EVENTS[task],
+        "demo_seeds": report.seeds,
+        "failed_seeds": report.failed_seeds,
+        "report": asdict(report),
+        "note": "evaluate on seeds disjoint from demo_seeds and failed_seeds (lerobot-eval --seed=10000)",
+    }
+    for path in (root, memory_root):
+        (path / "meta" / "affordtraj_demos.json").write_text(json.dumps(meta, indent=2))
+    if report.succeeded < num_demos:
+        logger.warning(
+            "%s: only %d of %d demos succeeded in %d attempts",
+            task,
+            report.succeeded,
+            num_demos,
+            report.attempted,
+        )
+    return report

@@ -1,0 +1,97 @@
+"""ManiSkill3 demos -> LeRobotDataset: what is written, that it loads with stats, labels are consistent,
+and that conversion and evaluation produce the same processed observation (one function)."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+pytest.importorskip("mani_skill")
+
+from lerobot_affordtraj.constants import (  # noqa: E402
+    ACTION,
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_POSE,
+    OBS_OBJECT_POSE_TRAJECTORY,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+    OBS_TARGET_POSE,
+)
+
+
+@pytest.fixture(scope="module")
+def pushcube(tmp_path_factory):
+    from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+
+    root = tmp_path_factory.mktemp("ms") / "pushcube"
+    report = generate_demos("PushCube-v1", root, num_demos=2, seed=0)
+    return root, report
+
+
+def test_two_episode_pushcube_dataset_loads_with_stats(pushcube):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    root, report = pushcube
+    assert report.succeeded == 2 and report.seeds == [0, 1], report
+    ds = LeRobotDataset("local/pushcube", root=root)
+    assert ds.meta.total_episodes == 2 and ds.fps == 20
+    floats = [k for k, f in ds.meta.features.items() if f["dtype"] == "float32"]
+    assert {OBS_POINTCLOUD, OBS_STATE, OBS_CONTACT_POINT, OBS_TARGET_POSE, ACTION} <= set(floats)
+    for key in floats:
+        assert key in ds.meta.stats and {"min", "max", "mean", "std"} <= set(ds.meta.stats[key]), key
+    assert ds[0][OBS_POINTCLOUD].shape == (512, 6)
+    meta = json.loads((root / "meta" / "affordtraj_demos.json").read_text())
+    assert meta["demo_seeds"] == [0, 1] and meta["camera"] == "base_camera"
+
+
+def test_contact_label_is_one_object_fixed_point(pushcube):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.affordance.se3 import pose_apply, pose_inverse
+
+    ds = LeRobotDataset("local/pushcube", root=pushcube[0])
+    ep = ds.meta.episodes[0]
+    items = [ds[i] for i in range(int(ep["dataset_from_index"]), int(ep["dataset_to_index"]))]
+    local = torch.stack([pose_apply(pose_inverse(it[OBS_OBJECT_POSE]), it[OBS_CONTACT_POINT]) for it in items])
+    assert (local - local[0]).abs().max() < 1e-4
+    assert local[0].abs().max() < 0.05  # on (or at) the 4 cm cube
+    # The future-pose label is the next frames' pose.
+    torch.testing.assert_close(items[3][OBS_OBJECT_POSE_TRAJECTORY][0], items[4][OBS_OBJECT_POSE])
+
+
+def test_conversion_and_eval_see_the_same_observation(pushcube):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
+
+    ds = LeRobotDataset("local/pushcube", root=pushcube[0])
+    env = ManiSkillEnv("PushCube-v1")
+    frame, _ = env.reset(seed=1)  # the second demo's seed
+    env.close()
+    item = ds[int(ds.meta.episodes[1]["dataset_from_index"])]
+    np.testing.assert_allclose(item[OBS_POINTCLOUD].numpy(), frame["pointcloud"], atol=1e-6)
+    np.testing.assert_allclose(item[OBS_STATE].numpy(), frame["agent_pos"], atol=1e-6)
+    np.testing.assert_allclose(item[OBS_OBJECT_POSE].numpy(), frame["object_pose"], atol=1e-6)
+
+
+def test_memory_dataset_builds_a_memory(pushcube):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.affordance.image_encoders import ColorShapeEncoder
+    from lerobot_affordtraj.cli.build_memory import build_memory_from_dataset
+
+    root = pushcube[0]
+    meta = json.loads((root / "meta" / "affordtraj_demos.json").read_text())
+    data = LeRobotDataset("local/pushcube_memory", root=f"{root}_memory")
+    memory = build_memory_from_dataset(data, meta["camera"], [meta["source_segmentation_id"]], ColorShapeEncoder())
+    assert len(memory) == 2 and memory.crop.shape[1:] == (128, 128, 3)
+
+
+def test_refuses_to_overwrite_and_unknown_tasks(pushcube):
+    from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+
+    with pytest.raises(FileExistsError, match="never writes into an existing directory"):
+        generate_demos("PushCube-v1", pushcube[0], num_demos=1)
+    with pytest.raises(ValueError, match="no scripted demonstrator for 'PlugCharger-v1'"):
+        generate_demos("PlugCharger-v1", pushcube[0].parent / "plug", num_demos=1)
