@@ -1,6 +1,6 @@
 """Synthetic end-to-end run: dataset -> `lerobot-train` (real CLI) -> reload -> held-out action error.
 
-The stand-in main job until the ManiSkill3 quickstart lands (issue #4). It exercises everything a user
+A fast example that needs no simulator. It exercises everything a user
 touches (LeRobotDataset v3, `lerobot-train --policy.type=affordtraj`, the saved checkpoint restored by
 `--policy.path`-style loading) on the synthetic sliding-box task, and compares conditionings on the
 same data and held-out episodes: the error of the first predicted action against the demonstrated one.

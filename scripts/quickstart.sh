@@ -1,8 +1,11 @@
 #!/usr/bin/env bash
-# The main job on an embedded default. Until the ManiSkill3 PushCube quickstart lands (issue #4) this is
-# the synthetic end-to-end run: dataset -> lerobot-train (affordtraj, small preset; full vs dp3) ->
-# reload -> held-out action error. Extra args go to examples/synthetic_quickstart.py.
+# The main job on the embedded default: the ManiSkill3 PushCube quickstart. Set-up (CPU rendering on
+# Debian without a GPU, .venv with the dev + sim extras), then `affordtraj-quickstart`: scripted demos ->
+# LeRobotDataset -> affordance memory -> lerobot-train (affordtraj, small preset) -> lerobot-eval on 50
+# held-out seeds -> success rate with a 95 % interval, videos and a plot under outputs/quickstart/.
+# Extra args go to affordtraj-quickstart (e.g. --conditioning=dp3 for the DP3 baseline).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash scripts/setup.sh dev
-exec .venv/bin/python examples/synthetic_quickstart.py "$@"
+bash scripts/install_cpu_rendering.sh
+bash scripts/setup.sh dev,sim
+exec .venv/bin/affordtraj-quickstart "$@"

@@ -14,6 +14,9 @@ from .processor_affordtraj import (
 )
 from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)
 from .sim.synthetic_env import SyntheticEnvConfig
+from .fast_dataset import maybe_enable_from_env
+
+maybe_enable_from_env()  # AFFORDTRAJ_FAST_DATASET=1: faster lerobot-train data loading (see fast_dataset.py)
 
 __all__ = [
     "AffordTrajAnchorStep",

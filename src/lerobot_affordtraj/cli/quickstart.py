@@ -15,6 +15,7 @@
 import json
 import logging
 import math
+import os
 import re
 import subprocess
 import sys
@@ -24,6 +25,8 @@ from pathlib import Path
 
 import draccus
 import numpy as np
+
+from ..fast_dataset import ENV_VAR
 
 logger = logging.getLogger(__name__)
 
@@ -75,12 +78,12 @@ def parse_losses(log: str) -> list[tuple[int, float]]:
     return [(int(float(n) * scale[u]), float(v)) for n, u, v in pairs]
 
 
-def run_logged(cmd: list[str], log_path: Path) -> str:
+def run_logged(cmd: list[str], log_path: Path, env: dict | None = None) -> str:
     """Run a CLI, streaming its output to the terminal and to `log_path`; raise with the tail on failure."""
     print("$ " + " ".join(cmd), flush=True)
     lines = []
     with open(log_path, "w") as log, subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env
     ) as proc:
         for line in proc.stdout:
             log.write(line)
@@ -120,8 +123,13 @@ def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: P
 
 
 @draccus.wrap()
-def main(cfg: QuickstartConfig) -> dict:
+def main(cfg: QuickstartConfig) -> None:
     logging.basicConfig(level=logging.INFO)
+    run_quickstart(cfg)
+
+
+def run_quickstart(cfg: QuickstartConfig) -> dict:
+    """The quickstart (module docstring); returns the summary written to `summary.json`."""
     bin_dir = Path(sys.executable).parent
     out = Path(cfg.output_dir)
     name = cfg.task.split("-")[0].lower()
@@ -164,12 +172,13 @@ def main(cfg: QuickstartConfig) -> dict:
         str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", "--policy.preset=small",
         f"--policy.conditioning={cfg.conditioning}", f"--dataset.repo_id=local/{name}", f"--dataset.root={data}",
         f"--steps={cfg.steps}", f"--batch_size={cfg.batch_size}", f"--num_workers={cfg.num_workers}",
-        f"--save_freq={cfg.steps}", "--log_freq=50", "--eval_freq=0", f"--output_dir={train_dir}",
+        f"--save_freq={cfg.steps}", "--log_freq=50", f"--output_dir={train_dir}",
         f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
         f"--policy.anchor_mode={cfg.anchor_mode}", "--wandb.enable=false",
     ]
-    train_log = run_logged(train_cmd, run_dir / "train.log")
+    # LeRobot 0.6.1's per-key delta queries dominate training here (fast_dataset.py): use the fast path.
+    train_log = run_logged(train_cmd, run_dir / "train.log", env={**os.environ, ENV_VAR: "1"})
     losses = parse_losses(train_log)
     timings["train_s"] = time.perf_counter() - t0
     ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"

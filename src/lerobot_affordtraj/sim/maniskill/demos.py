@@ -31,7 +31,9 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
+import torch
 
+from ...affordance.se3 import pose_apply, pose_inverse
 from ...constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
@@ -77,25 +79,16 @@ class DemoReport:
     seconds_writing: float = 0.0
 
 
-def _quat_apply(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    w, x, y, z = q
-    r = np.array(
-        [
-            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
-        ]
-    )
-    return r @ v
-
-
 def to_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    q = pose[3:] * np.array([1, -1, -1, -1])
-    return _quat_apply(q, point - pose[:3])
+    """T^-1 p for a (7,) pose and a (3,) point (numpy in/out; the maths is `affordance.se3`)."""
+    t = torch.as_tensor(np.asarray(pose), dtype=torch.float64)
+    return pose_apply(pose_inverse(t), torch.as_tensor(np.asarray(point), dtype=torch.float64)).numpy()
 
 
 def from_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    return _quat_apply(pose[3:], point) + pose[:3]
+    """T p for a (7,) pose and a (3,) point."""
+    t = torch.as_tensor(np.asarray(pose), dtype=torch.float64)
+    return pose_apply(t, torch.as_tensor(np.asarray(point), dtype=torch.float64)).numpy()
 
 
 def tool_point(env, task: str, frame: dict, spec) -> np.ndarray:

@@ -1,0 +1,42 @@
+"""Demo generation and conversion time per episode, per task (prints numbers, asserts nothing).
+
+    .venv/bin/python benchmarks/bench_maniskill_demos.py [--demos 3]
+
+For each task with a scripted demonstrator: seconds per episode simulating (scripted solution in the
+eval control mode with point-cloud + RGB-D observations) and seconds per episode labelling and writing
+the LeRobotDataset + memory dataset, success count, mean length. Env step time with point-cloud
+observations: benchmarks/bench_maniskill_env.py.
+"""
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+from lerobot_affordtraj.cli.maniskill_demos import ALL_TASKS
+from lerobot_affordtraj.sim.maniskill.demos import CONTACT_EVENTS, generate_demos
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--demos", type=int, default=3)
+    args = parser.parse_args()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for task in ALL_TASKS:
+            if task not in CONTACT_EVENTS:
+                rows.append(f"{task:22s} no scripted demonstrator (motion-planner tasks: not in this release)")
+                continue
+            t0 = time.perf_counter()
+            r = generate_demos(task, Path(tmp) / task, num_demos=args.demos)
+            wall = time.perf_counter() - t0
+            rows.append(
+                f"{task:22s} {r.succeeded}/{r.attempted} ok, mean length {r.mean_length:5.1f} steps, "
+                f"simulate {r.seconds_per_episode:5.2f} s/episode, label+write {r.seconds_writing:5.2f} s/episode, "
+                f"wall {wall:5.1f} s (incl. env creation and finalize)"
+            )
+    print("\n".join(rows))
+
+
+if __name__ == "__main__":
+    main()
