@@ -17,6 +17,7 @@ def test_parse_losses_reads_lerobot_big_numbers():
     log = ("INFO 2026 ot_train.py:641 step:50 smpl:3K ep:1 epch:0.5 loss:2.153 grdn:5.2 lr:5e-06\n"
            "INFO 2026 ot_train.py:641 step:1K smpl:32K ep:9 epch:4.5 loss:0.0421 grdn:1.0\n")
     assert parse_losses(log) == [(50, 2.153), (1000, 0.0421)]
+    assert parse_losses(log, log_freq=50) == [(50, 2.153), (100, 0.0421)]
 
 
 def test_plot_is_written(tmp_path):

@@ -51,8 +51,8 @@ class QuickstartConfig:
     conditioning: str = "full"
     num_demos: int = 30
     demo_seed: int = 0
-    steps: int = 3000
-    batch_size: int = 64
+    steps: int = 1200
+    batch_size: int = 32
     num_workers: int = 2
     eval_episodes: int = 50
     eval_seed: int = 10_000
@@ -71,10 +71,16 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
     return max(0.0, centre - half), min(1.0, centre + half)
 
 
-def parse_losses(log: str) -> list[tuple[int, float]]:
-    """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...")."""
+def parse_losses(log: str, log_freq: int | None = None) -> list[tuple[int, float]]:
+    """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...").
+
+    LeRobot rounds big step numbers ("1K" for 1000..1099); with `log_freq` the steps are taken as
+    log_freq * (i + 1) instead.
+    """
     scale = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9}
     pairs = re.findall(r"step:([\d.]+)([KMB]?) .*? loss:([\d.eE+-]+)", log)
+    if log_freq:
+        return [((i + 1) * log_freq, float(v)) for i, (_, _, v) in enumerate(pairs)]
     return [(int(float(n) * scale[u]), float(v)) for n, u, v in pairs]
 
 
@@ -179,7 +185,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     ]
     # LeRobot 0.6.1's per-key delta queries dominate training here (fast_dataset.py): use the fast path.
     train_log = run_logged(train_cmd, run_dir / "train.log", env={**os.environ, ENV_VAR: "1"})
-    losses = parse_losses(train_log)
+    losses = parse_losses(train_log, log_freq=50)
     timings["train_s"] = time.perf_counter() - t0
     ckpt = train_dir / "checkpoints" / "last" / "pretrained_model"
 
