@@ -14,6 +14,8 @@ from safetensors import safe_open
 
 from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene
 
+pytestmark = pytest.mark.slow  # real CLIs end to end
+
 EVAL_SEED = 10_000
 
 
