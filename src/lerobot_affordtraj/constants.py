@@ -40,6 +40,8 @@ OBS_EPISODE_STEP = "observation.episode_step"
 ACTION = ACTION
 
 POSE_DIM = 7
+#: Names of the 7 pose entries (dataset feature names).
+POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 POINT_DIM = 6
 
 #: Keys whose last dimension is an xyz point in the point-cloud frame.

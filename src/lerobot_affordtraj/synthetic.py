@@ -27,6 +27,7 @@ from .constants import (
     OBS_TARGET_POSE,
     POINT_DIM,
     POSE_DIM,
+    POSE_NAMES,
     CameraKeys,
 )
 from .pointcloud import depth_to_points, prepare_point_cloud
@@ -34,7 +35,6 @@ from .pointcloud import depth_to_points, prepare_point_cloud
 SYNTHETIC_TASK = "reach the contact point on the sliding box"
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "gripper"]
 ACTION_NAMES = ["dx", "dy", "dz", "gripper"]
-POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 CAMERA = "top"
 #: Segmentation ids of the rendered scene.
 SEG_TABLE, SEG_BOX = 1, 2

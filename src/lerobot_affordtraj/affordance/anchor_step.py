@@ -23,7 +23,7 @@ name in the step's JSON config.
 """
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -110,12 +110,7 @@ class AffordTrajAnchorStep(ProcessorStep):
         return list(self._anchors)
 
     def get_config(self) -> dict[str, Any]:
-        keys = [
-            "produce_contact", "produce_target_pose", "mode", "camera", "target_segmentation_ids",
-            "image_encoder", "image_encoder_path", "matcher", "matcher_path", "transfer_fallback", "task",
-            "episode_start_jump", "camera_intrinsics", "camera_cam_to_world", "memory_tasks", "memory_encoder",
-        ]
-        return {k: getattr(self, k) for k in keys}
+        return {f.name: getattr(self, f.name) for f in fields(self)}  # every field is JSON; tensors are state
 
     def state_dict(self) -> dict[str, Tensor]:
         if len(self.memory) == 0:

@@ -124,7 +124,7 @@ class PolicyTracer:
 def _dataset_frames(cfg: ShowConfig) -> list[np.ndarray]:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from ..affordance.se3 import propagate
+    from ..affordance.se3 import pose_apply, pose_inverse, propagate
 
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
     ep = dataset.meta.episodes[cfg.episode]
@@ -139,8 +139,6 @@ def _dataset_frames(cfg: ShowConfig) -> list[np.ndarray]:
         ref_c = item.get(OBS_CONTACT_POINT)
         ref_tau = item.get(OBS_AFFORDANCE_TRAJECTORY)
         if ref_tau is None and OBS_OBJECT_POSE_TRAJECTORY in item and ref_c is not None:
-            from ..affordance.se3 import pose_apply, pose_inverse
-
             ref_tau = propagate(item[OBS_OBJECT_POSE_TRAJECTORY], pose_apply(pose_inverse(item[OBS_OBJECT_POSE]), ref_c))
         c, tau = ref_c, None
         if tracer is not None:

@@ -44,6 +44,7 @@ from ...constants import (
     OBS_POINTCLOUD,
     OBS_STATE,
     OBS_TARGET_POSE,
+    POSE_NAMES,
     CameraKeys,
 )
 
@@ -60,7 +61,6 @@ PAPER_DEMO_COUNTS = {
     "PegInsertionSide-v1": 50,
     "PlugCharger-v1": 50,
 }
-POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 MOVED = 0.002
 
 
