@@ -2,10 +2,11 @@
 
     .venv/bin/python benchmarks/bench_maniskill_demos.py [--demos 3]
 
-For each task with a scripted demonstrator: seconds per episode simulating (scripted solution in the
-eval control mode with point-cloud + RGB-D observations) and seconds per episode labelling and writing
-the LeRobotDataset + memory dataset, success count, mean length. Env step time with point-cloud
-observations: benchmarks/bench_maniskill_env.py.
+For each of the six tasks: seconds per episode simulating (the scripted solution, or the replay of a
+motion-planned demo, in the eval control mode with point-cloud + RGB-D observations) and seconds per
+episode labelling and writing the LeRobotDataset + memory dataset, success count, mean length; for the
+motion-planned tasks also the planner's and the conversion's success and their seconds per planned demo.
+Env step time with point-cloud observations: benchmarks/bench_maniskill_env.py.
 """
 
 import argparse
@@ -14,7 +15,7 @@ import time
 from pathlib import Path
 
 from lerobot_affordtraj.cli.maniskill_demos import ALL_TASKS
-from lerobot_affordtraj.sim.maniskill.demos import CONTACT_EVENTS, generate_demos
+from lerobot_affordtraj.sim.maniskill.demos import generate_demos
 
 
 def main():
@@ -24,9 +25,6 @@ def main():
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for task in ALL_TASKS:
-            if task not in CONTACT_EVENTS:
-                rows.append(f"{task:22s} no scripted demonstrator (motion-planner tasks: not in this release)")
-                continue
             t0 = time.perf_counter()
             r = generate_demos(task, Path(tmp) / task, num_demos=args.demos)
             wall = time.perf_counter() - t0
@@ -35,6 +33,12 @@ def main():
                 f"simulate {r.seconds_per_episode:5.2f} s/episode, label+write {r.seconds_writing:5.2f} s/episode, "
                 f"wall {wall:5.1f} s (incl. env creation and finalize)"
             )
+            if r.planner:
+                planned = int(r.planner["planner"].split("/")[0])
+                rows.append(
+                    f"{'':22s} planner {r.planner['planner']} seeds ok, conversion {r.planner['conversion']}, "
+                    f"plan+convert {r.planner['seconds_plan_and_convert'] / max(planned, 1):5.2f} s per planned demo"
+                )
     print("\n".join(rows))
 
 

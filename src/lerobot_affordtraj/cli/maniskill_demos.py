@@ -1,10 +1,11 @@
-"""`affordtraj-maniskill-demos`: scripted ManiSkill3 demonstrations -> LeRobotDataset v3 (+ memory dataset).
+"""`affordtraj-maniskill-demos`: ManiSkill3 demonstrations -> LeRobotDataset v3 (+ memory dataset).
 
     affordtraj-maniskill-demos --task=PushCube-v1 --num_demos=30 --root=data/pushcube
-    affordtraj-maniskill-demos --task=all --root=data          # every task with a demonstrator: data/<task>
+    affordtraj-maniskill-demos --task=all --root=data          # all six tasks, paper counts: data/<task>
 
-Prints the per-task report (demos requested / succeeded / attempted, failed seeds, seconds per episode).
-See `sim/maniskill/demos.py` for what is recorded and how the contact labels are defined.
+Prints the per-task report (demos requested / succeeded / attempted, failed seeds, seconds per episode;
+for StackCube, PegInsertionSide and PlugCharger also the motion planner's and the conversion's results).
+See `sim/maniskill/demos.py` for the demonstrators, what is recorded and how contact labels are defined.
 """
 
 import json
@@ -14,16 +15,19 @@ from pathlib import Path
 
 import draccus
 
+from ..sim.maniskill.solutions.planned import PLANNED_TASKS
+
 ALL_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "PushCube-v1", "PokeCube-v1")
 
 
 @dataclass
 class DemosConfig:
     """Args:
-    task: A ManiSkill task id, or "all" (every task with a scripted demonstrator, into <root>/<task>).
+    task: A ManiSkill task id, or "all" (all six tasks, into <root>/<task>).
     num_demos: Successful demos per task (None: the paper's count, 30 or 50).
     root: Output dataset directory (must not exist); with task=all, the parent directory.
-    seed: First seed (demo i tries seed + i, skipping failures, all recorded).
+    seed: First seed of the scripted tasks (demo i tries seed + i, skipping failures, all recorded); the
+        motion-planned tasks always start at 0 (ManiSkill's planner script).
     num_points: Points per cloud.
     horizon: H of the future-pose / affordance-trajectory labels.
     """
@@ -38,22 +42,23 @@ class DemosConfig:
 
 @draccus.wrap()
 def main(cfg: DemosConfig) -> None:
-    from ..sim.maniskill.demos import CONTACT_EVENTS, generate_demos
+    from ..sim.maniskill.demos import generate_demos
 
     logging.basicConfig(level=logging.INFO)
     tasks = ALL_TASKS if cfg.task == "all" else (cfg.task,)
     reports = []
     for task in tasks:
         root = Path(cfg.root) / task.split("-")[0].lower() if cfg.task == "all" else Path(cfg.root)
-        if task not in CONTACT_EVENTS:
-            print(f"{task}: no scripted demonstrator in this release (needs ManiSkill's motion planner); skipped")
-            reports.append({"task": task, "skipped": "no demonstrator"})
-            continue
-        report = generate_demos(task, root, cfg.num_demos, cfg.seed, cfg.num_points, cfg.horizon)
+        seed = 0 if cfg.task == "all" and task in PLANNED_TASKS else cfg.seed
+        report = generate_demos(task, root, cfg.num_demos, seed, cfg.num_points, cfg.horizon)
+        if report.planner:
+            print(f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "
+                  f"control mode {report.planner['conversion']}, {report.planner['seconds_plan_and_convert']:.0f} s")
         print(
             f"{task}: {report.succeeded}/{report.requested} demos from {report.attempted} attempts "
             f"(failed seeds {report.failed_seeds}), mean length {report.mean_length:.1f} steps, "
-            f"{report.seconds_per_episode:.1f} s/episode simulating + {report.seconds_writing:.1f} s writing -> {root}"
+            f"(max {report.max_length}), {report.seconds_per_episode:.1f} s/episode simulating + "
+            f"{report.seconds_writing:.1f} s writing -> {root}"
         )
         reports.append(asdict(report))
     if cfg.task == "all":

@@ -1,10 +1,15 @@
 """ManiSkill3 demonstrations -> LeRobotDataset v3 (point clouds, poses, contact labels) + a memory dataset.
 
-Demonstrations come from the scripted end-effector solutions (`solutions/`), run directly in the
-evaluation control mode with point-cloud observations: no motion planner (mplib 0.1.1 crashes with
-numpy 2) and no replay, so "planner success" and "replay success" are one number, reported per task
-with the seeds that failed. Observations are `observation.maniskill_frame` — the function the eval env
-uses — so training and evaluation see identical processed observations.
+Two demonstrators, both run in the evaluation control mode with point-cloud observations:
+
+* PickCube, PushCube, PokeCube: the scripted end-effector solutions (`solutions/scripted.py`) run directly
+  in the env, so planning and recording are one step; failed seeds are reported.
+* StackCube, PegInsertionSide, PlugCharger: ManiSkill's own motion-planning solutions, converted to the
+  control mode by ManiSkill's replay tool and replayed open loop here (`solutions/planned.py`); planner,
+  conversion and recording losses are each reported by seed. Their files stay in `<root>_planner/`.
+
+Observations are `observation.maniskill_frame` — the function the eval env uses — so training and
+evaluation see identical processed observations.
 
 Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_names), `observation.object_pose`,
 `observation.target_pose` (7,), `observation.object_center` (3,), `observation.contact_point` (3,),
@@ -13,10 +18,11 @@ poses / contact points; the last pose repeats past the episode end), `action`. f
 control frequency).
 
 Contact label (per task, `CONTACT_EVENTS`): the point where the demonstrator first touches the object —
-"grasp" tasks (PickCube): the TCP position at the first step the gripper closes; "push" tasks (PushCube):
-the TCP position at the first step the object has moved 2 mm; "poke" (PokeCube): the peg head (the tool's
-tip) at the first step the cube has moved 2 mm. It is carried into the object frame at that step and
-then with the object through the whole episode, so every frame's label is the same object-fixed point.
+"grasp" tasks (PickCube, StackCube, PegInsertionSide, PlugCharger): the TCP position at the first step the
+gripper closes; "push" tasks (PushCube): the TCP position at the first step the object has moved 2 mm;
+"poke" (PokeCube): the peg head (the tool's tip) at the first step the cube has moved 2 mm. It is carried
+into the object frame at that step and then with the object through the whole episode, so every frame's
+label is the same object-fixed point.
 
 Next to the dataset, `<root>_memory` holds one frame per demo (the first) with the RGB-D camera
 (`observation.images.<cam>`, `<cam>_depth`, `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`),
@@ -31,9 +37,8 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
-import torch
 
-from ...affordance.se3 import pose_apply, pose_inverse
+from ...affordance.labels import from_object_frame, future_indices, object_fixed_contacts
 from ...constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
@@ -51,7 +56,14 @@ from ...constants import (
 logger = logging.getLogger(__name__)
 
 #: How each task's contact label is taken (module docstring).
-CONTACT_EVENTS = {"PickCube-v1": "grasp", "PushCube-v1": "push", "PokeCube-v1": "poke"}
+CONTACT_EVENTS = {
+    "PickCube-v1": "grasp",
+    "StackCube-v1": "grasp",
+    "PegInsertionSide-v1": "grasp",
+    "PlugCharger-v1": "grasp",
+    "PushCube-v1": "push",
+    "PokeCube-v1": "poke",
+}
 #: Demo counts of the paper.
 PAPER_DEMO_COUNTS = {
     "PickCube-v1": 30,
@@ -64,6 +76,10 @@ PAPER_DEMO_COUNTS = {
 MOVED = 0.002
 
 
+class NoContactError(ValueError):
+    """A successful demo in which the contact event never happens (e.g. the goal was reached untouched)."""
+
+
 @dataclass
 class DemoReport:
     """What demo generation did for one task."""
@@ -73,22 +89,16 @@ class DemoReport:
     succeeded: int = 0
     attempted: int = 0
     failed_seeds: list[int] = field(default_factory=list)
+    #: Seeds whose demo succeeded without the contact event (no label possible): reported, not recorded.
+    no_contact_seeds: list[int] = field(default_factory=list)
     seeds: list[int] = field(default_factory=list)
     mean_length: float = 0.0
     seconds_per_episode: float = 0.0
     seconds_writing: float = 0.0
-
-
-def to_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """T^-1 p for a (7,) pose and a (3,) point (numpy in/out; the maths is `affordance.se3`)."""
-    t = torch.as_tensor(np.asarray(pose), dtype=torch.float64)
-    return pose_apply(pose_inverse(t), torch.as_tensor(np.asarray(point), dtype=torch.float64)).numpy()
-
-
-def from_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """T p for a (7,) pose and a (3,) point."""
-    t = torch.as_tensor(np.asarray(pose), dtype=torch.float64)
-    return pose_apply(t, torch.as_tensor(np.asarray(point), dtype=torch.float64)).numpy()
+    max_length: int = 0
+    demonstrator: str = "scripted"
+    #: Motion-planning tasks: planner and conversion results (`PlannedDemos.summary()`) and seconds.
+    planner: dict | None = None
 
 
 def tool_point(env, task: str, frame: dict, spec) -> np.ndarray:
@@ -135,12 +145,11 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
     poses = np.stack([f["object_pose"] for f in frames]).astype(np.float64)
     k = contact_step(task, actions, poses)
     if k < 0:
-        raise ValueError(f"{task}: the demo has no contact event ({CONTACT_EVENTS[task]}).")
-    c_obj = to_object_frame(poses[k], episode["tools"][k])
-    contacts = np.stack([from_object_frame(p, c_obj) for p in poses])
+        raise NoContactError(f"{task}: the demo has no contact event ({CONTACT_EVENTS[task]}).")
+    contacts = object_fixed_contacts(poses, episode["tools"][k], k)
     out = []
     for t, f in enumerate(frames):
-        future = np.minimum(np.arange(t + 1, t + 1 + horizon), len(frames) - 1)
+        future = future_indices(t, len(frames), horizon)
         out.append(
             {
                 OBS_POINTCLOUD: f["pointcloud"],
@@ -189,6 +198,33 @@ def memory_features(camera: str, size: int) -> dict:
     }
 
 
+def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
+    """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
+    from .solutions import SOLUTIONS
+    from .solutions.planned import EXPECTED_CONVERSION_YIELD, PLANNED_TASKS, ReplaySolution, plan_and_convert
+    from .tasks import get_task_spec
+
+    spec = get_task_spec(task)
+    if task in SOLUTIONS:
+        solution = SOLUTIONS[task]()
+        cap = spec.max_episode_steps
+        return cap, ((s, solution, cap) for s in range(seed, seed + max_attempts))
+    if task in PLANNED_TASKS:
+        if seed != 0:
+            raise ValueError(f"{task}: ManiSkill's motion planner always starts at seed 0; got seed={seed}.")
+        t0 = time.perf_counter()
+        num_plans = int(np.ceil(num_demos / EXPECTED_CONVERSION_YIELD[task])) + 2
+        planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
+        report.demonstrator = "motion planning (ManiSkill)"
+        report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
+        logger.info("%s: planner %s, conversion %s", task, report.planner["planner"], report.planner["conversion"])
+        cap = max([spec.max_episode_steps, *(len(a) for a in planned.actions.values())])
+        return cap, ((s, ReplaySolution(a), len(a)) for s, a in sorted(planned.actions.items()))
+    raise ValueError(
+        f"no demonstrator for {task!r}; scripted: {sorted(SOLUTIONS)}, motion planning: {list(PLANNED_TASKS)}."
+    )
+
+
 def generate_demos(
     task: str,
     root: str | Path,
@@ -201,27 +237,26 @@ def generate_demos(
 ) -> DemoReport:
     """Write `<root>` (the demo dataset) and `<root>_memory` for `task`; return the report.
 
-    Seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`, default
-    2 x num_demos); failed seeds are reported, never silently replaced without a record.
+    Scripted tasks: seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`,
+    default 2 x num_demos). Planned tasks: enough demos are planned (seeds from 0) to expect `num_demos`
+    after conversion; each is recorded in turn. Failed seeds are reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
 
     from .env import ManiSkillEnv
-    from .solutions import SOLUTIONS
 
-    if task not in SOLUTIONS or task not in CONTACT_EVENTS:
-        raise ValueError(
-            f"no scripted demonstrator for {task!r} yet (have {sorted(SOLUTIONS)}); StackCube, PegInsertionSide "
-            "and PlugCharger need ManiSkill's motion planner (see the README)."
-        )
+    if task not in CONTACT_EVENTS:
+        raise ValueError(f"no demonstrator for {task!r}; tasks with one: {sorted(CONTACT_EVENTS)}.")
     root, memory_root = Path(root), Path(f"{root}_memory")
-    for path in (root, memory_root):
+    for path in (root, memory_root, Path(f"{root}_planner")):
         if path.exists():
             raise FileExistsError(f"{path} exists; demo generation never writes into an existing directory.")
     num_demos = num_demos or PAPER_DEMO_COUNTS[task]
     max_attempts = max_attempts or 2 * num_demos
-    env = ManiSkillEnv(task, num_points=num_points, perception=True)
+    report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
+    step_cap, candidates = demo_candidates(task, num_demos, seed, max_attempts, root, report)
+    env = ManiSkillEnv(task, num_points=num_points, perception=True, max_episode_steps=step_cap)
     spec, camera = env.task_spec, env.perception_camera
     repo_id = repo_id or f"local/{task.split('-')[0].lower()}"
     dataset = LeRobotDataset.create(
@@ -238,22 +273,27 @@ def generate_demos(
         root=memory_root,
         use_videos=False,
     )
-    solution = SOLUTIONS[task]()
-    report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
     keys = CameraKeys(camera)
     with tqdm(total=num_demos, desc=f"{task} demos", unit="demo") as bar:
-        s = seed
-        while report.succeeded < num_demos and report.attempted < max_attempts:
+        for s, solution, max_steps in candidates:
+            if report.succeeded >= num_demos:
+                break
             t0 = time.perf_counter()
-            episode = record_episode(env, solution, s, spec.max_episode_steps)
+            episode = record_episode(env, solution, s, max_steps)
             t_run += time.perf_counter() - t0
             report.attempted += 1
+            frames = None
+            if episode is not None:
+                try:
+                    frames = label_episode(task, episode, horizon)
+                except NoContactError as err:
+                    report.no_contact_seeds.append(s)
+                    logger.warning("%s (seed %d); the demo is not in the dataset", err, s)
             if episode is None:
                 report.failed_seeds.append(s)
-                logger.warning("%s: scripted demo with seed %d failed; it is not in the dataset", task, s)
-            else:
+                logger.warning("%s: demo with seed %d failed; it is not in the dataset", task, s)
+            elif frames is not None:
                 t0 = time.perf_counter()
-                frames = label_episode(task, episode, horizon)
                 for frame in frames:
                     dataset.add_frame({**frame, "task": spec.description})
                 dataset.save_episode()
@@ -276,7 +316,6 @@ def generate_demos(
                 report.seeds.append(s)
                 lengths.append(len(frames))
                 bar.update(1)
-            s += 1
     source_id = int(getattr(env.maniskill_env, spec.source_actor).per_scene_id.reshape(-1)[0])
     env.close()
     dataset.finalize()
@@ -284,6 +323,7 @@ def generate_demos(
     report.mean_length = float(np.mean(lengths)) if lengths else 0.0
     report.seconds_per_episode = t_run / max(report.attempted, 1)
     report.seconds_writing = t_write / max(report.succeeded, 1)
+    report.max_length = int(max(lengths)) if lengths else 0
     meta = {
         "task": task,
         "description": spec.description,

@@ -5,7 +5,7 @@ Checked against mani-skill 3.0.1 (`mani_skill/envs/tasks/tabletop/*.py`):
 | task | source object (seg id) | target frame | robot | control mode | eval steps |
 |---|---|---|---|---|---|
 | PickCube-v1 | `cube` (18) | `goal_site` (19, hidden from cameras) | panda | pd_ee_delta_pos | 100 |
-| StackCube-v1 | `cubeA` (18) | `cubeB` (19) | panda | pd_ee_delta_pos | 100 |
+| StackCube-v1 | `cubeA` (18) | `cubeB` (19) | panda | pd_ee_delta_pos | 200 |
 | PegInsertionSide-v1 | `peg` (18) | `box` (19) | panda | pd_ee_delta_pose | 300 |
 | PlugCharger-v1 | `charger` (18) | `receptacle` (19) | panda_wristcam | pd_ee_delta_pose | 300 |
 | PushCube-v1 | `obj` (18) | first-frame pose of `obj` | panda | pd_ee_delta_pos | 100 |
@@ -27,6 +27,8 @@ Choices and why:
   hard-coded: they differ between robots (with `panda_wristcam`, 13 is `panda_rightfinger` and 14/15 are
   the camera mount, which must not enter the cloud). The ids in `expected_segmentation_ids` document
   what mani-skill 3.0.1 assigns (the tests check them).
+* Step caps: ManiSkill's DP baseline evaluates StackCube at 100 steps, but ManiSkill's own motion-planned
+  StackCube demos need up to ~125 (converted to pd_ee_delta_pos, 90-102 on seeds 0-1), so the cap is 200.
 * Cameras are 256x256 (the cube gets ≈100 points instead of ≈25 at 128x128; same step time on llvmpipe).
 """
 
@@ -145,7 +147,7 @@ TASKS: dict[str, ManiSkillTaskSpec] = {
             description="Pick up the red cube and stack it on top of the green cube.",
             control_mode="pd_ee_delta_pos",
             robot_uids="panda",
-            max_episode_steps=100,
+            max_episode_steps=200,
             source_actor="cubeA",
             target_actor="cubeB",
             cloud_actors=("cubeA", "cubeB"),

@@ -1,0 +1,42 @@
+"""Motion-planned demonstrations (StackCube): ManiSkill's planner in its numpy-1 subprocess, ManiSkill's
+conversion to pd_ee_delta_pos, open-loop replay in our env from the same seed, recorded as a LeRobotDataset."""
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mani_skill")
+
+
+@pytest.fixture(scope="module")
+def stackcube(tmp_path_factory):
+    from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+
+    root = tmp_path_factory.mktemp("planned") / "stackcube"
+    return root, generate_demos("StackCube-v1", root, num_demos=1)
+
+
+def test_planned_stackcube_demo_is_recorded(stackcube):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.constants import ACTION, OBS_CONTACT_POINT, OBS_OBJECT_POSE
+
+    root, report = stackcube
+    assert report.demonstrator.startswith("motion planning") and report.planner is not None
+    # every planned seed is accounted for: planned ok or failed, converted ok or failed, recorded ok or failed
+    planned, tried = (int(x) for x in report.planner["planner"].split("/"))
+    converted, _ = (int(x) for x in report.planner["conversion"].split("/"))
+    assert tried == planned + len(report.planner["plan_failed_seeds"])
+    assert converted == planned - len(report.planner["convert_failed_seeds"])
+    assert report.succeeded == 1 and report.failed_seeds == [], report  # the replay in our env succeeds
+    ds = LeRobotDataset("local/stackcube", root=root)
+    assert ds.meta.total_episodes == 1 and ds.meta.features[ACTION]["shape"] == (4,)  # pd_ee_delta_pos
+    frames = [ds[i] for i in range(len(ds))]
+    # grasp contact label: an object-fixed point, near the picked cube (within its half-diagonal + fingers)
+    contacts = np.stack([f[OBS_CONTACT_POINT].numpy() for f in frames])
+    centres = np.stack([f[OBS_OBJECT_POSE].numpy()[:3] for f in frames])
+    assert np.linalg.norm(contacts - centres, axis=1).max() < 0.05
+    meta = json.loads((root / "meta" / "affordtraj_demos.json").read_text())
+    assert meta["report"]["planner"]["planner"] == report.planner["planner"]
+    assert (root.parent / "stackcube_planner" / "plan.log").exists()
