@@ -4,5 +4,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # The ManiSkill3 tests render on the CPU: Mesa >= 23 llvmpipe on Debian 12 (no-op elsewhere / with a GPU).
 bash scripts/install_cpu_rendering.sh
-bash scripts/setup.sh dev,sim
+# The real-arm tests import pyrealsense2, which needs the system libusb-1.0.
+bash scripts/install_robot_deps.sh
+bash scripts/setup.sh dev,sim,robots
 exec .venv/bin/python -m pytest -q "$@"

@@ -75,7 +75,7 @@ def test_plugin_import_is_light_and_registers():
         "assert 'affordtraj' in PreTrainedConfig.get_known_choices()\n"
         "assert 'affordtraj_geometry_normalizer' in ProcessorStepRegistry.list()\n"
         "added = {m.split('.')[0] for m in set(sys.modules) - before}\n"
-        "heavy = added & {'mani_skill', 'sapien', 'transformers', 'pyrealsense2', 'rtde_control', 'open3d', 'cv2',"
+        "heavy = added & {'mani_skill', 'sapien', 'transformers', 'pyrealsense2', 'rtde_control', 'rtde_receive', 'grpc', 'open3d', 'cv2',"
         " 'diffusers'}\n"
         "assert not heavy, heavy\n"
         "assert 'lerobot_affordtraj.modeling_affordtraj' not in sys.modules\n"

@@ -2,8 +2,9 @@
 
 Importing this package (LeRobot's CLIs do it through the `lerobot_policy_affordtraj` shim) registers
 the `affordtraj` policy config, its processor steps (`affordtraj_anchor`,
-`affordtraj_geometry_normalizer`) and the `affordtraj_synthetic` test env for `lerobot-eval`. It stays light: the model, simulators and
-robot SDKs are imported only where they are used.
+`affordtraj_geometry_normalizer`), the `maniskill` and `affordtraj_synthetic` envs for `lerobot-eval`, the
+`affordtraj_realsense` RGB-D camera and the `affordtraj_a1` / `affordtraj_ur7e` followers. It stays light:
+the model, simulators and robot / camera SDKs are imported only where they are used.
 """
 
 from .configuration_affordtraj import AffordTrajConfig
@@ -14,6 +15,8 @@ from .processor_affordtraj import (
 )
 from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)
 from .sim.synthetic_env import SyntheticEnvConfig
+from . import cameras  # noqa: F401  (registers --robot.cameras.<name>.type=affordtraj_realsense)
+from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers --robot.type=affordtraj_a1)
 from .fast_dataset import maybe_enable_from_env
 
 maybe_enable_from_env()  # AFFORDTRAJ_FAST_DATASET=1: faster lerobot-train data loading (see fast_dataset.py)
