@@ -7,17 +7,20 @@ the `affordtraj` policy config, its processor steps (`affordtraj_anchor`,
 the model, simulators and robot / camera SDKs are imported only where they are used.
 """
 
+from . import cameras  # noqa: F401  (registers --robot.cameras.<name>.type=affordtraj_realsense)
 from .configuration_affordtraj import AffordTrajConfig
+from .fast_dataset import maybe_enable_from_env
 from .processor_affordtraj import (
     AffordTrajAnchorStep,
     AffordTrajGeometryNormalizerStep,
     make_affordtraj_pre_post_processors,
 )
+from .real.perception_step import AffordTrajRgbdPerceptionStep  # noqa: F401  (registers the rollout RGB-D step)
+from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers --robot.type=affordtraj_a1)
+from .robots.affordtraj_ur7e import AffordTrajUR7eConfig  # noqa: F401  (registers --robot.type=affordtraj_ur7e)
 from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)
 from .sim.synthetic_env import SyntheticEnvConfig
-from . import cameras  # noqa: F401  (registers --robot.cameras.<name>.type=affordtraj_realsense)
-from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers --robot.type=affordtraj_a1)
-from .fast_dataset import maybe_enable_from_env
+from .teleoperators import AffordTrajScriptedConfig  # noqa: F401  (registers --teleop.type=affordtraj_scripted)
 
 maybe_enable_from_env()  # AFFORDTRAJ_FAST_DATASET=1: faster lerobot-train data loading (see fast_dataset.py)
 

@@ -145,6 +145,11 @@ class AffordTrajConfig(PreTrainedConfig):
         anchor_transfer_fallback: On a failed transfer: "memory_contact" (warn, use the demo's
             object-frame contact) or "error".
         anchor_task: Task label used for retrieval; None takes the env's/robot's task string.
+        rgbd_perception_path: Real arms: the `meta/affordtraj_enrich.json` of the dataset `affordtraj-enrich`
+            wrote (or that dataset's root). Adds the `affordtraj_rgbd_perception` preprocessor step, which
+            at rollout makes the point cloud and the tracked object pose from the robot's RGB-D frames with
+            the enrichment's exact settings (stored in the step's config). None: no such step (simulation,
+            or datasets whose observations already carry the cloud).
         down_dims: Channel widths of the action U-Net stages (None: from `preset`).
         kernel_size: Convolution kernel size of the U-Net.
         n_groups: GroupNorm groups in the U-Net blocks.
@@ -228,6 +233,8 @@ class AffordTrajConfig(PreTrainedConfig):
     anchor_matcher_path: str | None = None
     anchor_transfer_fallback: str = "memory_contact"
     anchor_task: str | None = None
+    # Real arms: RGB-D perception at rollout (the `affordtraj_rgbd_perception` preprocessor step).
+    rgbd_perception_path: str | None = None
 
     # Action U-Net.
     down_dims: tuple[int, ...] | None = None

@@ -182,10 +182,15 @@ def make_affordtraj_pre_post_processors(
     # LeRobot's normalizer: state only among the observations (the action is always normalized).
     steps.normalize.normalize_observation_keys = {OBS_STATE}
     geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features or {}, dataset_stats)
+    perception = []
+    if config.rgbd_perception_path:
+        from .real.perception_step import AffordTrajRgbdPerceptionStep, load_perception_settings
+
+        perception = [AffordTrajRgbdPerceptionStep(settings=load_perception_settings(config.rgbd_perception_path))]
     return make_policy_processor_pipelines(
         input_steps=[
-            steps.rename_observations, steps.add_batch_dim, make_anchor_step(config), steps.to_device,
-            steps.normalize, geometry,
+            steps.rename_observations, steps.add_batch_dim, *perception, make_anchor_step(config),
+            steps.to_device, steps.normalize, geometry,
         ],
         output_steps=[steps.unnormalize, steps.to_cpu],
     )

@@ -36,7 +36,7 @@ def object_fixed_contacts(poses: np.ndarray, contact_world: np.ndarray, k: int) 
     if not 0 <= k < len(poses):
         raise ValueError(f"contact step {k} is outside the episode's {len(poses)} steps.")
     c_obj = to_object_frame(poses[k], contact_world)
-    return from_object_frame(poses, np.broadcast_to(c_obj, (len(poses), 3)))
+    return from_object_frame(poses, np.tile(c_obj, (len(poses), 1)))
 
 
 def future_indices(t: int, length: int, horizon: int) -> np.ndarray:

@@ -3,7 +3,9 @@
 Every follower's `send_action` goes through `SafeJointCommand.apply`, so the rules are the same on every arm:
 
 * the action must name exactly the robot's action features (a missing or an unknown key is an error, not a
-  silent zero or a silent drop), every value finite;
+  silent zero or a silent drop), every value finite; only the robot's observation-only `.pos` features
+  (`ignored`, e.g. the TCP pose) may also be present and are dropped: `lerobot-rollout` sends every `.pos`
+  observation back as the action when it returns the arm to its initial position;
 * each target is clamped to `[lower, upper]`;
 * each target is then limited to `current ± max_step` (the arm never jumps, whatever the policy says).
 
@@ -31,6 +33,7 @@ class SafeJointCommand:
         upper: (D,) upper limits.
         max_step: (D,) largest change allowed per `send_action` call relative to the measured position;
             `inf` disables the cap for that entry.
+        ignored: Observation-only feature names that an action may carry and that are dropped.
     """
 
     robot: str
@@ -38,6 +41,7 @@ class SafeJointCommand:
     lower: tuple[float, ...]
     upper: tuple[float, ...]
     max_step: tuple[float, ...]
+    ignored: tuple[str, ...] = ()
 
     def __post_init__(self):
         d = len(self.names)
@@ -58,7 +62,7 @@ class SafeJointCommand:
         """Action dict (or vector in `names` order) → (D,) float64, rejecting anything malformed."""
         if isinstance(action, Mapping):
             missing = [n for n in self.names if n not in action]
-            unknown = [k for k in action if k not in self.names]
+            unknown = [k for k in action if k not in self.names and k not in self.ignored]
             if missing or unknown:
                 raise ActionRejectedError(
                     f"{self.robot}: action keys must be exactly {list(self.names)}; missing {missing}, "

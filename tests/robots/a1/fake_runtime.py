@@ -277,3 +277,24 @@ class FakeA1Server:
             self.running = False
             self.runtime.unstall.set()
             self._server.stop(0).wait(5)
+
+
+def serve_forever(socket_path: str, report_tcp: bool) -> None:
+    """Run a fake runtime in this process until SIGTERM / SIGINT (for tests of the real CLIs)."""
+    import signal
+
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTERM, signal.SIGINT})
+    server = FakeA1Server(FakeA1Runtime(report_tcp=report_tcp), socket_path)
+    print(f"fake A1 runtime ready on {server.endpoint}", flush=True)
+    signal.sigwait({signal.SIGTERM, signal.SIGINT})
+    server.stop()
+
+
+if __name__ == "__main__":
+    import argparse
+
+    parser = argparse.ArgumentParser(description="A fake Galaxea A1 Runtime on a unix socket (tests).")
+    parser.add_argument("--socket", required=True)
+    parser.add_argument("--report-tcp", action="store_true")
+    args = parser.parse_args()
+    serve_forever(args.socket, args.report_tcp)

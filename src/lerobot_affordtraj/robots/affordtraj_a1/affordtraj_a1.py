@@ -24,6 +24,7 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from ...affordance.se3 import quat_canonical, quat_normalize
+from ...cameras.records import store_camera_records
 from ..safety import ActionRejectedError, SafeJointCommand
 from .config_affordtraj_a1 import (
     ACTION_NAMES,
@@ -179,6 +180,7 @@ class AffordTrajA1(Robot):
             self._adopt_manifest(link.open())
             for cam in self.cameras.values():
                 cam.connect()
+            store_camera_records(c.camera_records_root, c.type, self.cameras)
             link.open_command()
         except BaseException:
             self._report(link.close() + self._disconnect_cameras(), "after a failed connect")
@@ -304,6 +306,7 @@ class AffordTrajA1(Robot):
             lower=tuple(lower),
             upper=tuple(upper),
             max_step=(*map(float, self.config.max_joint_step_rad), float(self.config.max_gripper_step)),
+            ignored=TCP_POSE_NAMES,
         )
 
     @property

@@ -97,6 +97,9 @@ class AffordTrajA1Config(RobotConfig):
             fails if the runtime lacks them.
         cameras: Cameras by name (`<name>` (H, W, 3) uint8 and, with a `use_depth` camera, `<name>_depth`
             (H, W, 1) uint16).
+        camera_records_root: The `--dataset.root` of the recording: at connect the RGB-D cameras'
+            calibration (intrinsics, depth scale, extrinsics) is written to its `meta/affordtraj_cameras.json`
+            (`cameras.records`), so it travels with the dataset; None writes nothing.
     """
 
     endpoint: str = "unix:///tmp/galaxea-a1-runtime/robot-service.sock"
@@ -119,6 +122,7 @@ class AffordTrajA1Config(RobotConfig):
 
     tcp_pose_names: list[str] | None = None
     cameras: dict[str, CameraConfig] = field(default_factory=dict)
+    camera_records_root: str | None = None
 
     def __post_init__(self):
         super().__post_init__()

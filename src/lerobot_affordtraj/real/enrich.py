@@ -1,0 +1,302 @@
+"""A dataset recorded on a real arm (`lerobot-record`) → the affordtraj dataset + its memory dataset.
+
+Input: a LeRobotDataset with, for the RGB-D camera `<cam>`, `observation.images.<cam>` (colour) and
+`observation.images.<cam>_depth` (aligned depth, stored by LeRobot as a 12-bit lossless depth video and
+read back in millimetres), `observation.state` with our followers' `.pos` features (joints, `gripper.pos`,
+`tcp_x.pos` … `tcp_qz.pos`), `action`, and the cameras' calibration in `meta/affordtraj_cameras.json`
+(`cameras.records`). The source dataset is only read, never modified.
+
+Output (`<out>`): per frame `observation.pointcloud` (N, 6), `observation.state` (the recorded state's
+`.pos`/`.vel` entries: exactly what `lerobot-rollout` hands the policy), `observation.object_pose`,
+`observation.target_pose`, `observation.object_center`, `observation.contact_point`, the future-pose and
+affordance-trajectory labels, `action` (unchanged); fps as recorded; stats for every float feature.
+`<out>_memory`: the first frame of each episode with the camera image, metric depth, the object mask (as
+segmentation id 1), intrinsics and extrinsics, the contact label and the pose: the input of
+`affordtraj-build-memory --target_segmentation_ids='[1]'`. `<out>/meta/affordtraj_enrich.json`: the
+perception settings and camera calibration (what `--policy.rgbd_perception_path` reads, so that the
+rollout preprocessor repeats exactly this processing), and the per-episode report.
+
+Labels: the object's pose comes from `real.rgbd_perception` (segment by prompt, track by ICP); the target
+frame is the object's first-frame pose, or the pose of a second tracked object (`target_prompt`); the
+contact label is the TCP position at the first step the gripper is commanded closed (`gripper.pos` action
+above `grasp_threshold`), carried with the object (`affordance.labels`). Episodes where the object is
+lost or the gripper never closes are skipped and reported by index.
+"""
+
+import json
+import logging
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..affordance.labels import future_indices, object_fixed_contacts
+from ..cameras.records import read_camera_records
+from ..constants import (
+    ACTION,
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_CENTER,
+    OBS_OBJECT_POSE,
+    OBS_OBJECT_POSE_TRAJECTORY,
+    OBS_POINTCLOUD,
+    OBS_STATE,
+    OBS_TARGET_POSE,
+    POSE_NAMES,
+    CameraKeys,
+)
+from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
+
+logger = logging.getLogger(__name__)
+
+ENRICH_META_FILE = "affordtraj_enrich.json"
+TCP_NAMES = ("tcp_x.pos", "tcp_y.pos", "tcp_z.pos")
+GRIPPER_NAME = "gripper.pos"
+
+
+@dataclass
+class PerceptionSettings:
+    """What the enrichment (and later the rollout preprocessor) does with each frame.
+
+    Args:
+        camera: Robot camera name (`observation.images.<camera>` and `<camera>_depth`).
+        prompt: The manipulated object, for the segmenter.
+        target_prompt: A second object whose pose is the target frame (two-object tasks); None: the
+            manipulated object's first-frame pose.
+        segmenter: `perception.SegmenterConfig` as a dict (`{"type": "tabletop", ...}`).
+        tracker: `perception.PoseTrackerConfig` as a dict (`{"type": "icp", ...}`).
+        num_points: N of the cloud.
+        object_point_fraction: Share of N reserved for the object's points.
+        workspace_min, workspace_max: Crop box, robot base frame (m).
+        track_radius_m: See `RgbdPerception`.
+        camera_record: The camera's calibration record (intrinsics, extrinsics, ...).
+    """
+
+    camera: str
+    prompt: str
+    target_prompt: str | None = None
+    segmenter: dict = field(default_factory=lambda: {"type": "tabletop"})
+    tracker: dict = field(default_factory=lambda: {"type": "icp"})
+    num_points: int = 512
+    object_point_fraction: float = 0.25
+    workspace_min: tuple[float, float, float] = (-1.0, -1.0, -0.05)
+    workspace_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    track_radius_m: float = 0.15
+    camera_record: dict = field(default_factory=dict)
+
+    def perception(self, prompt: str | None = None) -> RgbdPerception:
+        """A fresh `RgbdPerception` for `prompt` (default: the manipulated object's)."""
+        return RgbdPerception(
+            CameraModel.from_record(self.camera_record, f"camera {self.camera!r}"),
+            prompt or self.prompt,
+            segmenter=_choice("segmenter", self.segmenter),
+            tracker=_choice("tracker", self.tracker),
+            num_points=self.num_points,
+            object_point_fraction=self.object_point_fraction,
+            workspace_min=tuple(self.workspace_min),
+            workspace_max=tuple(self.workspace_max),
+            track_radius_m=self.track_radius_m,
+        )
+
+
+def _choice(kind: str, value: dict):
+    """`{"type": name, **fields}` → the registered perception config (draccus choice)."""
+    from ..perception import PoseTrackerConfig, SegmenterConfig
+
+    base = SegmenterConfig if kind == "segmenter" else PoseTrackerConfig
+    value = dict(value)
+    name = value.pop("type", None)
+    known = sorted(base.get_known_choices())
+    if name not in known:
+        raise ValueError(f"{kind}.type={name!r} is not a known {kind}; use one of {known}.")
+    return base.get_choice_class(name)(**value)
+
+
+@dataclass
+class EnrichReport:
+    episodes: int = 0
+    written: int = 0
+    skipped: dict[int, str] = field(default_factory=dict)
+    frames: int = 0
+    seconds_per_frame: float = 0.0
+
+
+def _state_columns(names: list[str]) -> list[int]:
+    return [i for i, n in enumerate(names) if n.endswith((".pos", ".vel"))]
+
+
+def _require_names(names: list[str], wanted, what: str, fix: str) -> list[int]:
+    missing = [n for n in wanted if n not in names]
+    if missing:
+        raise ValueError(f"the recorded {what} has no {missing} (it has {names}); {fix}")
+    return [names.index(n) for n in wanted]
+
+
+def _rgb_uint8(image) -> np.ndarray:
+    """LeRobot's (3, H, W) float [0, 1] → (H, W, 3) uint8."""
+    arr = np.asarray(image, dtype=np.float32)
+    return np.clip(np.round(arr.transpose(1, 2, 0) * 255.0), 0, 255).astype(np.uint8)
+
+
+def enrich_dataset(
+    repo_id: str,
+    root: str | Path,
+    out_root: str | Path,
+    settings: PerceptionSettings,
+    *,
+    out_repo_id: str | None = None,
+    horizon: int = 4,
+    grasp_threshold: float = 0.5,
+    camera_records: dict | None = None,
+) -> EnrichReport:
+    """Write `<out_root>` and `<out_root>_memory` from the recorded dataset (module docstring)."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from tqdm import tqdm
+
+    from ..perception import ObjectLostError
+
+    out_root, memory_root = Path(out_root), Path(f"{out_root}_memory")
+    for path in (out_root, memory_root):
+        if path.exists():
+            raise FileExistsError(f"{path} exists; affordtraj-enrich never writes into an existing directory.")
+    src = LeRobotDataset(repo_id, root=root)
+    keys = CameraKeys(settings.camera)
+    depth_key = f"{keys.image}_depth"
+    for key in (keys.image, depth_key, OBS_STATE, ACTION):
+        if key not in src.meta.features:
+            raise ValueError(
+                f"{repo_id}: the recorded dataset has no {key!r} (features: {sorted(src.meta.features)}). Record "
+                f"with an RGB-D camera named {settings.camera!r} (our `affordtraj_realsense` camera type gives "
+                f"`{settings.camera}` and `{settings.camera}_depth`), or pass --camera=<its name>."
+            )
+    records = camera_records or read_camera_records(root)
+    if settings.camera not in records.get("cameras", {}):
+        raise ValueError(
+            f"the camera records of {root} have no camera {settings.camera!r} (have {sorted(records.get('cameras', {}))})."
+        )
+    settings.camera_record = records["cameras"][settings.camera]
+    state_names = list(src.meta.features[OBS_STATE]["names"])
+    action_names = list(src.meta.features[ACTION]["names"])
+    tcp_cols = _require_names(
+        state_names, TCP_NAMES, "observation.state",
+        "contact labels need the TCP position: record with a follower that reports tcp_x.pos ... tcp_z.pos.",
+    )
+    (grip_col,) = _require_names(action_names, [GRIPPER_NAME], "action", "the contact label needs the gripper command.")
+    keep = _state_columns(state_names)
+    h, w = src.meta.features[keys.image]["shape"][:2]
+    features = {
+        OBS_POINTCLOUD: {"dtype": "float32", "shape": (settings.num_points, 6), "names": None},
+        OBS_STATE: {"dtype": "float32", "shape": (len(keep),), "names": [state_names[i] for i in keep]},
+        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+        OBS_TARGET_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+        OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 7), "names": None},
+        OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
+        ACTION: {"dtype": "float32", "shape": (len(action_names),), "names": action_names},
+    }
+    memory_features = {
+        keys.image: {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]},
+        keys.depth: {"dtype": "float32", "shape": (h, w), "names": None},
+        keys.segmentation: {"dtype": "float32", "shape": (h, w), "names": None},
+        keys.intrinsics: {"dtype": "float32", "shape": (3, 3), "names": None},
+        keys.cam_to_world: {"dtype": "float32", "shape": (4, 4), "names": None},
+        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
+        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
+    }
+    out_repo_id = out_repo_id or f"{repo_id}_affordtraj"
+    out = LeRobotDataset.create(out_repo_id, fps=src.fps, features=features, root=out_root, use_videos=False)
+    memory = LeRobotDataset.create(
+        f"{out_repo_id}_memory", fps=src.fps, features=memory_features, root=memory_root, use_videos=False
+    )
+    camera = CameraModel.from_record(settings.camera_record, f"camera {settings.camera!r}")
+    obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)
+    report, t0 = EnrichReport(episodes=src.meta.total_episodes), time.perf_counter()
+    episode_index = np.asarray(src.hf_dataset["episode_index"])
+    for ep in tqdm(range(src.meta.total_episodes), desc="affordtraj-enrich", unit="episode"):
+        rows = np.flatnonzero(episode_index == ep)
+        obj.reset()
+        if target is not None:
+            target.reset()
+        frames, first = [], None
+        try:
+            for i in rows:
+                item = src[int(i)]
+                rgb = _rgb_uint8(item[keys.image])
+                depth_m = np.asarray(item[depth_key], dtype=np.float32).reshape(h, w) / 1000.0
+                seen = obj(rgb, depth_m)
+                tgt = target(rgb, depth_m)["object_pose"] if target is not None else None
+                if first is None:
+                    first = {"rgb": rgb, "depth": depth_m, "mask": obj.first_mask}
+                frames.append(
+                    {
+                        "cloud": seen["pointcloud"],
+                        "pose": seen["object_pose"],
+                        "target": tgt,
+                        "state": np.asarray(item[OBS_STATE], np.float32),
+                        "action": np.asarray(item[ACTION], np.float32),
+                        "task": item["task"],
+                    }
+                )
+        except ObjectLostError as err:
+            report.skipped[ep] = f"object lost at frame {len(frames)}: {err}"
+            logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
+            continue
+        actions = np.stack([f["action"] for f in frames])
+        closing = np.flatnonzero(actions[:, grip_col] > grasp_threshold)
+        if closing.size == 0:
+            report.skipped[ep] = f"the gripper is never commanded closed ({GRIPPER_NAME} > {grasp_threshold})"
+            logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
+            continue
+        k = int(closing[0])
+        poses = np.stack([f["pose"] for f in frames]).astype(np.float64)
+        contacts = object_fixed_contacts(poses, frames[k]["state"][tcp_cols], k)
+        for t, f in enumerate(frames):
+            future = future_indices(t, len(frames), horizon)
+            out.add_frame(
+                {
+                    OBS_POINTCLOUD: f["cloud"].astype(np.float32),
+                    OBS_STATE: f["state"][keep],
+                    OBS_OBJECT_POSE: f["pose"],
+                    OBS_TARGET_POSE: (f["target"] if f["target"] is not None else frames[0]["pose"]).astype(np.float32),
+                    OBS_OBJECT_CENTER: f["pose"][:3].astype(np.float32),
+                    OBS_CONTACT_POINT: contacts[t].astype(np.float32),
+                    OBS_OBJECT_POSE_TRAJECTORY: poses[future].astype(np.float32),
+                    OBS_AFFORDANCE_TRAJECTORY: contacts[future].astype(np.float32),
+                    ACTION: f["action"],
+                    "task": f["task"],
+                }
+            )
+        out.save_episode()
+        memory.add_frame(
+            {
+                keys.image: first["rgb"],
+                keys.depth: first["depth"],
+                keys.segmentation: np.where(first["mask"], OBJECT_ID, 0).astype(np.float32),
+                keys.intrinsics: camera.intrinsics.astype(np.float32),
+                keys.cam_to_world: camera.cam_to_base.astype(np.float32),
+                OBS_CONTACT_POINT: contacts[0].astype(np.float32),
+                OBS_OBJECT_POSE: frames[0]["pose"].astype(np.float32),
+                "task": frames[0]["task"],
+            }
+        )
+        memory.save_episode()
+        report.written += 1
+        report.frames += len(frames)
+    out.finalize()
+    memory.finalize()
+    report.seconds_per_frame = (time.perf_counter() - t0) / max(report.frames, 1)
+    meta = {
+        "source": {"repo_id": repo_id, "root": str(root)},
+        "perception": asdict(settings),
+        "horizon": horizon,
+        "grasp_threshold": grasp_threshold,
+        "object_segmentation_id": OBJECT_ID,
+        "report": asdict(report),
+    }
+    for path in (out_root, memory_root):
+        (path / "meta" / ENRICH_META_FILE).write_text(json.dumps(meta, indent=2, default=str))
+    if report.written == 0:
+        raise RuntimeError(f"affordtraj-enrich: every episode was skipped: {report.skipped}")
+    return report

@@ -1,0 +1,3 @@
+from .config_affordtraj_scripted import AffordTrajScriptedConfig
+
+__all__ = ["AffordTrajScriptedConfig"]
