@@ -43,9 +43,9 @@ from ..constants import (
     OBS_POINTCLOUD,
     OBS_STATE,
     OBS_TARGET_POSE,
-    POSE_NAMES,
     CameraKeys,
 )
+from ..dataset_features import affordtraj_features, memory_features
 from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
 
 logger = logging.getLogger(__name__)
@@ -185,30 +185,11 @@ def enrich_dataset(
     (grip_col,) = _require_names(action_names, [GRIPPER_NAME], "action", "the contact label needs the gripper command.")
     keep = _state_columns(state_names)
     h, w = src.meta.features[keys.image]["shape"][:2]
-    features = {
-        OBS_POINTCLOUD: {"dtype": "float32", "shape": (settings.num_points, 6), "names": None},
-        OBS_STATE: {"dtype": "float32", "shape": (len(keep),), "names": [state_names[i] for i in keep]},
-        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-        OBS_TARGET_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-        OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 7), "names": None},
-        OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
-        ACTION: {"dtype": "float32", "shape": (len(action_names),), "names": action_names},
-    }
-    memory_features = {
-        keys.image: {"dtype": "image", "shape": (h, w, 3), "names": ["height", "width", "channels"]},
-        keys.depth: {"dtype": "float32", "shape": (h, w), "names": None},
-        keys.segmentation: {"dtype": "float32", "shape": (h, w), "names": None},
-        keys.intrinsics: {"dtype": "float32", "shape": (3, 3), "names": None},
-        keys.cam_to_world: {"dtype": "float32", "shape": (4, 4), "names": None},
-        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-    }
+    features = affordtraj_features(settings.num_points, [state_names[i] for i in keep], action_names, horizon)
     out_repo_id = out_repo_id or f"{repo_id}_affordtraj"
     out = LeRobotDataset.create(out_repo_id, fps=src.fps, features=features, root=out_root, use_videos=False)
     memory = LeRobotDataset.create(
-        f"{out_repo_id}_memory", fps=src.fps, features=memory_features, root=memory_root, use_videos=False
+        f"{out_repo_id}_memory", fps=src.fps, features=memory_features(settings.camera, h, w), root=memory_root, use_videos=False
     )
     camera = CameraModel.from_record(settings.camera_record, f"camera {settings.camera!r}")
     obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)

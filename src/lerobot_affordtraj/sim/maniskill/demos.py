@@ -49,9 +49,9 @@ from ...constants import (
     OBS_POINTCLOUD,
     OBS_STATE,
     OBS_TARGET_POSE,
-    POSE_NAMES,
     CameraKeys,
 )
+from ...dataset_features import affordtraj_features, memory_features
 
 logger = logging.getLogger(__name__)
 
@@ -74,6 +74,8 @@ PAPER_DEMO_COUNTS = {
     "PlugCharger-v1": 50,
 }
 MOVED = 0.002
+#: Action feature names per action size (pd_ee_delta_pos: 4, pd_ee_delta_pose: 7).
+ACTION_NAMES = {4: ["dx", "dy", "dz", "gripper"], 7: ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]}
 
 
 class NoContactError(ValueError):
@@ -166,38 +168,6 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
     return out
 
 
-def dataset_features(spec, num_points: int, action_dim: int, horizon: int) -> dict:
-    action_names = (
-        ["dx", "dy", "dz", "gripper"]
-        if action_dim == 4
-        else ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]
-    )
-    return {
-        OBS_POINTCLOUD: {"dtype": "float32", "shape": (num_points, 6), "names": None},
-        OBS_STATE: {"dtype": "float32", "shape": (spec.state_dim,), "names": list(spec.state_names)},
-        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-        OBS_TARGET_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-        OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 7), "names": None},
-        OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
-        ACTION: {"dtype": "float32", "shape": (action_dim,), "names": action_names},
-    }
-
-
-def memory_features(camera: str, size: int) -> dict:
-    keys = CameraKeys(camera)
-    return {
-        keys.image: {"dtype": "image", "shape": (size, size, 3), "names": ["height", "width", "channels"]},
-        keys.depth: {"dtype": "float32", "shape": (size, size), "names": None},
-        keys.segmentation: {"dtype": "float32", "shape": (size, size), "names": None},
-        keys.intrinsics: {"dtype": "float32", "shape": (3, 3), "names": None},
-        keys.cam_to_world: {"dtype": "float32", "shape": (4, 4), "names": None},
-        OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
-        OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
-    }
-
-
 def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
     """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
     from .solutions import SOLUTIONS
@@ -262,14 +232,14 @@ def generate_demos(
     dataset = LeRobotDataset.create(
         repo_id=repo_id,
         fps=20,
-        features=dataset_features(spec, num_points, env.action_space.shape[0], horizon),
+        features=affordtraj_features(num_points, list(spec.state_names), ACTION_NAMES[env.action_space.shape[0]], horizon),
         root=root,
         use_videos=False,
     )
     memory = LeRobotDataset.create(
         repo_id=f"{repo_id}_memory",
         fps=20,
-        features=memory_features(camera, env.camera_size),
+        features=memory_features(camera, env.camera_size, env.camera_size),
         root=memory_root,
         use_videos=False,
     )
