@@ -124,16 +124,24 @@ def contact_step(task: str, actions: np.ndarray, poses: np.ndarray) -> int:
 
 
 def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
-    """Run one scripted demo; return its frames, actions and tool points, or None if it failed."""
+    """Run one demo; return its frames, actions and tool points, or None if it failed.
+
+    A demo that the observation function cannot process (e.g. every task pixel occluded: `maniskill_frame`
+    raises ValueError) fails with its reason logged; the run goes on with the next seed.
+    """
     frame, _ = env.reset(seed=seed)
     solution.reset(env)
     frames, actions, tools = [], [], []
-    for _ in range(max_steps):
+    for step in range(max_steps):
         action = solution.act(env)
         frames.append(frame)
         actions.append(action)
         tools.append(tool_point(env, env.task, frame, env.task_spec))
-        frame, _, terminated, truncated, info = env.step(action)
+        try:
+            frame, _, terminated, truncated, info = env.step(action)
+        except ValueError as err:
+            logger.warning("%s seed %d: step %d cannot be observed (%s); the demo fails", env.task, seed, step, err)
+            return None
         if info["is_success"]:
             return {"frames": frames, "actions": np.stack(actions), "tools": np.stack(tools)}
         if terminated or truncated:

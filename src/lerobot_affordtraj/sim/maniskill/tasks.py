@@ -6,7 +6,7 @@ Checked against mani-skill 3.0.1 (`mani_skill/envs/tasks/tabletop/*.py`):
 |---|---|---|---|---|---|
 | PickCube-v1 | `cube` (18) | `goal_site` (19, hidden from cameras) | panda | pd_ee_delta_pos | 100 |
 | StackCube-v1 | `cubeA` (18) | `cubeB` (19) | panda | pd_ee_delta_pos | 200 |
-| PegInsertionSide-v1 | `peg` (18) | `box` (19) | panda | pd_ee_delta_pose | 300 |
+| PegInsertionSide-v1 | `peg` (18) | `box` (19) | panda_wristcam | pd_ee_delta_pose | 300 |
 | PlugCharger-v1 | `charger` (18) | `receptacle` (19) | panda_wristcam | pd_ee_delta_pose | 300 |
 | PushCube-v1 | `obj` (18) | first-frame pose of `obj` | panda | pd_ee_delta_pos | 100 |
 | PokeCube-v1 | `cube` (18; `peg` 19 is the tool) | first-frame pose of `cube` | panda | pd_ee_delta_pos | 100 |
@@ -18,11 +18,11 @@ Choices and why:
   the target frame is the goal site's pose (its position is also in the state as `goal_pos`). Stack, Peg
   and Plug are two-object tasks: the target object's current pose.
 * Robot. `panda` has only the base camera (one render per step instead of two: ≈65 ms instead of
-  ≈260 ms per step for PegInsertionSide on llvmpipe). PegInsertionSide's `SUPPORTED_ROBOTS` lists only
-  `panda_wristcam` (ManiSkill logs a warning; the kinematics are identical, the wrist camera is the only
-  difference). Its motion-planning demos are recorded with `panda_wristcam`: a converter replaying their
-  simulator states into a `panda` env has to rename the articulation key of `env_states`. PlugCharger
-  keeps `panda_wristcam`: the base camera sees only a few charger points.
+  ≈260 ms per step on llvmpipe); Pick, Stack, Push and Poke use it. PegInsertionSide and PlugCharger keep
+  ManiSkill's `panda_wristcam` (base + hand camera, fused into one cloud): in PlugCharger the base camera
+  sees only a few charger points, and in PegInsertionSide the arm moves right in front of the base
+  camera — in motion-planned demos (seeds 12, 14, 15 of 0-17) link 7 fills the whole 256x256 view for
+  several steps, so a base-camera cloud holds no peg, box or gripper point at all.
 * Segmentation ids are resolved at run time from the actors and links themselves (`per_scene_id`), not
   hard-coded: they differ between robots (with `panda_wristcam`, 13 is `panda_rightfinger` and 14/15 are
   the camera mount, which must not enter the cloud). The ids in `expected_segmentation_ids` document
@@ -157,7 +157,7 @@ TASKS: dict[str, ManiSkillTaskSpec] = {
             env_id="PegInsertionSide-v1",
             description="Insert the orange end of the peg sideways into the hole of the box.",
             control_mode="pd_ee_delta_pose",
-            robot_uids="panda",
+            robot_uids="panda_wristcam",
             max_episode_steps=300,
             source_actor="peg",
             target_actor="box",
