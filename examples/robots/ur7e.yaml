@@ -25,14 +25,16 @@ robot:
   gripper_closed_raw: 230        # the fingers' fully closed reading on your gripper
   cameras:
     front:
-      type: intelrealsense
+      type: affordtraj_realsense   # aligned depth in mm + intrinsics + extrinsics (README "Real arms")
       serial_number_or_name: "123456789012"
       width: 640
       height: 480
       fps: 30
-      use_depth: true
+      calibration_path: calib/front.json
+  camera_records_root: data/ur7e_demos   # = dataset.root: the cameras' calibration is stored with the dataset
 dataset:
   repo_id: local/ur7e_demos
+  root: data/ur7e_demos
   single_task: "Open the drawer"
   fps: 30
   episode_time_s: 30
