@@ -67,7 +67,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
             raise ValueError(f"{RGBD_PERCEPTION_STEP_NAME}: `settings` are empty; build it from affordtraj_enrich.json.")
         self._settings = PerceptionSettings(**self.settings)
         self._keys = CameraKeys(self._settings.camera)
-        self._settings.perception()  # fail at construction (unknown backend, bad calibration), not mid-rollout
+        self._env(0)  # env 0's perception, built now: fails at construction (bad backend/calibration), not mid-rollout
 
     def get_config(self) -> dict[str, Any]:
         return {"settings": self.settings}
