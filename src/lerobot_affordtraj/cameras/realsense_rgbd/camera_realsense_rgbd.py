@@ -240,10 +240,17 @@ class RealSenseRGBDCamera(RealSenseCamera):
         rs_config = rs.config()
         self._configure_rs_pipeline_config(rs_config)
         try:
+            # Resolving opens the device (or the file) without streaming: a camera or stream mode we refuse
+            # is refused here, before the pipeline starts (librealsense can abort the process when a
+            # playback pipeline is stopped right after it started). Playback speed must be set before
+            # frames start flowing.
+            resolved = rs_config.resolve(pipeline)
             if self.playback_path is not None:
-                # Resolving opens the file; playback speed must be set before frames start flowing.
-                resolved = rs_config.resolve(pipeline)
                 resolved.get_device().as_playback().set_real_time(bool(self.config.playback_real_time))
+        except RuntimeError as e:
+            raise self._open_error(e) from e
+        self._check_resolved(resolved)
+        try:
             profile = pipeline.start(rs_config)
         except RuntimeError as e:
             raise self._open_error(e) from e
@@ -276,11 +283,9 @@ class RealSenseRGBDCamera(RealSenseCamera):
             "requested modes. (An L515 cannot be opened by any pyrealsense2 for Python 3.12.)"
         )
 
-    def _configure_capture_settings(self) -> None:
-        """Read the device identity, stream modes, intrinsics and depth scale; validate them."""
-        if self.rs_profile is None:
-            raise RuntimeError(f"{self}: rs_profile must be initialized before use.")
-        device = self.rs_profile.get_device()
+    def _check_resolved(self, profile: Any) -> None:
+        """Validate the device identity and the stream modes of a resolved (not yet started) profile."""
+        device = profile.get_device()
         keys = {
             "name": rs.camera_info.name,
             "serial_number": rs.camera_info.serial_number,
@@ -292,25 +297,41 @@ class RealSenseRGBDCamera(RealSenseCamera):
         serial = self._info["serial_number"]
         wanted = self.config.serial_number_or_name
         if self.playback_path is not None:
-            self._playback_device = device.as_playback()
             if wanted and wanted not in (serial, self._info["name"]):
                 raise ValueError(
                     f"{self}: the recording {self.playback_path} is of camera {self._info['name']} ({serial}), not "
                     f"'{wanted}': fix `serial_number_or_name` or leave it empty for playback."
                 )
-        else:
-            self.serial_number = serial
         if self.calibration is not None and self.calibration.serial_number not in (None, serial):
             raise ValueError(
                 f"{self}: calibration file {self.calibration.path} is for camera {self.calibration.serial_number}, "
                 f"but this camera is {serial}: point `calibration_path` at this camera's calibration (or recalibrate)."
             )
+        color, depth = self._video_streams(profile)
+        if not self.config.align_depth_to_color and (depth.width(), depth.height()) != (color.width(), color.height()):
+            raise ValueError(
+                f"{self}: with `align_depth_to_color=False` depth ({depth.width()}x{depth.height()}) must have "
+                f"the colour resolution ({color.width()}x{color.height()}): enable alignment or pick equal modes."
+            )
 
+    def _video_streams(self, profile: Any) -> tuple[Any, Any]:
         try:
-            color = self.rs_profile.get_stream(rs.stream.color).as_video_stream_profile()
-            depth = self.rs_profile.get_stream(rs.stream.depth).as_video_stream_profile()
+            color = profile.get_stream(rs.stream.color).as_video_stream_profile()
+            depth = profile.get_stream(rs.stream.depth).as_video_stream_profile()
         except RuntimeError as e:
             raise ValueError(f"{self}: needs a colour and a depth stream: {e}.") from e
+        return color, depth
+
+    def _configure_capture_settings(self) -> None:
+        """Read the stream modes, intrinsics and depth scale of the started pipeline (checked by `_check_resolved`)."""
+        if self.rs_profile is None:
+            raise RuntimeError(f"{self}: rs_profile must be initialized before use.")
+        device = self.rs_profile.get_device()
+        if self.playback_path is not None:
+            self._playback_device = device.as_playback()
+        else:
+            self.serial_number = self._info["serial_number"]
+        color, depth = self._video_streams(self.rs_profile)
         self.fps = int(color.fps())
         self.width, self.height = int(color.width()), int(color.height())
         self.capture_width, self.capture_height = self.width, self.height
@@ -322,11 +343,6 @@ class RealSenseRGBDCamera(RealSenseCamera):
             self._align = rs.align(rs.stream.color)
             self._depth_intrinsics = self._color_intrinsics
         else:
-            if (depth.width(), depth.height()) != (self.width, self.height):
-                raise ValueError(
-                    f"{self}: with `align_depth_to_color=False` depth ({depth.width()}x{depth.height()}) must have "
-                    f"the colour resolution ({self.width}x{self.height}): enable alignment or pick equal modes."
-                )
             self._depth_intrinsics = self._depth_sensor_intrinsics
 
     def _cleanup_resources(self) -> None:
