@@ -35,7 +35,7 @@ def bench(task: str, steps: int, perception: bool = False) -> dict:
         rng = np.random.default_rng(0)
         step_s, raw_s, frame_s = [], [], []
         for _ in range(steps):
-            action = rng.uniform(-1, 1, env.action_space.shape).astype(np.float32)
+            action = rng.uniform(env.action_space.low, env.action_space.high).astype(np.float32)
             t = time.perf_counter()
             _, _, terminated, truncated, _ = env.step(action)
             step_s.append(time.perf_counter() - t)

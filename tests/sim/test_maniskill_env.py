@@ -88,7 +88,9 @@ def test_adapter_steps_every_task(task):
     spec = get_task_spec(task)
     env = ManiSkillEnv(task, num_points=NUM_POINTS)
     try:
-        assert env.action_space.shape == (spec.action_dim(),)
+        assert env.action_space.shape == (spec.action_dim(),) == (len(spec.action_names()),)
+        if spec.control_mode.startswith("pd_ee_delta"):
+            assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
         assert env._max_episode_steps == spec.max_episode_steps
         assert env.task == task and env.task_description == spec.description
         frame, info = env.reset(seed=0, options={NEW_ROLLOUT_OPTION: True})
@@ -107,7 +109,8 @@ def test_adapter_steps_every_task(task):
 
         rng = np.random.default_rng(0)
         for step in range(1, 6):
-            frame, reward, _, truncated, info = env.step(rng.uniform(-1, 1, env.action_space.shape))
+            action = rng.uniform(env.action_space.low, env.action_space.high)  # pd_joint_pos: joint limits
+            frame, reward, _, truncated, info = env.step(action)
             check_frame(env, frame)
             assert isinstance(info["is_success"], bool) and isinstance(reward, float)
             assert not truncated and frame["episode_step"][0] == step

@@ -1,5 +1,6 @@
-"""Motion-planned demonstrations (StackCube): ManiSkill's planner in its numpy-1 subprocess, ManiSkill's
-conversion to pd_ee_delta_pos, open-loop replay in our env from the same seed, recorded as a LeRobotDataset."""
+"""Motion-planned demonstrations: ManiSkill's planner in its numpy-1 subprocess, ManiSkill's conversion to
+pd_ee_delta_pos (StackCube) or none (PlugCharger stays in pd_joint_pos), open-loop replay in our env from
+the same seed, recorded as a LeRobotDataset."""
 
 import json
 
@@ -40,3 +41,21 @@ def test_planned_stackcube_demo_is_recorded(stackcube):
     meta = json.loads((root / "meta" / "affordtraj_demos.json").read_text())
     assert meta["report"]["planner"]["planner"] == report.planner["planner"]
     assert (root.parent / "stackcube_planner" / "plan.log").exists()
+
+
+def test_planned_plugcharger_demo_needs_no_conversion(tmp_path):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.constants import ACTION
+    from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+
+    root = tmp_path / "plugcharger"
+    report = generate_demos("PlugCharger-v1", root, num_demos=1)
+    assert report.planner["conversion"] == "none needed", report.planner
+    assert not (tmp_path / "plugcharger_planner" / "convert.log").exists()
+    assert report.succeeded == 1, report
+    ds = LeRobotDataset("local/plugcharger", root=root)
+    assert ds.meta.features[ACTION]["shape"] == (8,)
+    assert ds.meta.features[ACTION]["names"] == [*(f"joint_{i}" for i in range(1, 8)), "gripper"]
+    actions = np.stack([ds[i][ACTION].numpy() for i in range(len(ds))])
+    assert np.abs(actions[:, :7]).max() > 1.0  # absolute joint targets (rad), not normalised deltas

@@ -74,8 +74,6 @@ PAPER_DEMO_COUNTS = {
     "PlugCharger-v1": 50,
 }
 MOVED = 0.002
-#: Action feature names per action size (pd_ee_delta_pos: 4, pd_ee_delta_pose: 7).
-ACTION_NAMES = {4: ["dx", "dy", "dz", "gripper"], 7: ["dx", "dy", "dz", "drx", "dry", "drz", "gripper"]}
 
 
 class NoContactError(ValueError):
@@ -179,7 +177,7 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
 def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
     """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
     from .solutions import SOLUTIONS
-    from .solutions.planned import EXPECTED_CONVERSION_YIELD, PLANNED_TASKS, ReplaySolution, plan_and_convert
+    from .solutions.planned import EXPECTED_YIELD, PLANNED_TASKS, ReplaySolution, plan_and_convert
     from .tasks import get_task_spec
 
     spec = get_task_spec(task)
@@ -191,7 +189,7 @@ def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, roo
         if seed != 0:
             raise ValueError(f"{task}: ManiSkill's motion planner always starts at seed 0; got seed={seed}.")
         t0 = time.perf_counter()
-        num_plans = int(np.ceil(num_demos / EXPECTED_CONVERSION_YIELD[task])) + 2
+        num_plans = min(int(np.ceil(num_demos / EXPECTED_YIELD[task])) + 2, max_attempts)
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
@@ -216,8 +214,9 @@ def generate_demos(
     """Write `<root>` (the demo dataset) and `<root>_memory` for `task`; return the report.
 
     Scripted tasks: seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`,
-    default 2 x num_demos). Planned tasks: enough demos are planned (seeds from 0) to expect `num_demos`
-    after conversion; each is recorded in turn. Failed seeds are reported, never silently replaced.
+    default 2 x num_demos). Planned tasks: enough successful plans (seeds from 0) to expect `num_demos`
+    after conversion and replay (`EXPECTED_YIELD`), at most `max_attempts`; each is recorded in turn.
+    Failed seeds are reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from tqdm import tqdm
@@ -240,7 +239,7 @@ def generate_demos(
     dataset = LeRobotDataset.create(
         repo_id=repo_id,
         fps=20,
-        features=affordtraj_features(num_points, list(spec.state_names), ACTION_NAMES[env.action_space.shape[0]], horizon),
+        features=affordtraj_features(num_points, list(spec.state_names), spec.action_names(env.control_mode), horizon),
         root=root,
         use_videos=False,
     )

@@ -123,9 +123,10 @@ class ManiSkillEnv(gym.Env):
         max_episode_steps: Step cap (None: the spec's); the episode truncates there.
         maniskill_kwargs: Extra keyword arguments for ManiSkill's `gym.make` (e.g. `render_backend`).
 
-    Observations: see `observation.maniskill_frame`. Actions: (A,) float32 in [-1, 1], A = 4 for
-    pd_ee_delta_pos ([dx dy dz gripper]), 7 for pd_ee_delta_pose ([dx dy dz drx dry drz gripper]),
-    gripper -1 closes, +1 opens. `render()` returns the render camera's RGB image of the last
+    Observations: see `observation.maniskill_frame`. Actions: (A,) float32 within ManiSkill's action
+    space for the control mode (`tasks.ACTION_NAMES`): A = 4 for pd_ee_delta_pos ([dx dy dz gripper]) and
+    7 for pd_ee_delta_pose ([dx dy dz drx dry drz gripper]), both in [-1, 1] with the gripper -1 closing,
+    +1 opening; 8 for pd_joint_pos (7 absolute joint targets in rad within the joint limits, gripper). `render()` returns the render camera's RGB image of the last
     observation (no extra rendering). Episodes terminate at the first success.
     """
 
@@ -175,7 +176,13 @@ class ManiSkillEnv(gym.Env):
                 self._env.close()
                 raise ValueError(f"ManiSkillEnv({task}): camera {cam!r} does not exist; cameras: {cameras}.")
         self.observation_space = frame_space(spec, num_points, self.perception_camera, self.camera_size)
-        self.action_space = gym.spaces.Box(-1.0, 1.0, (action_dim,), np.float32)
+        ms_space = self._env.unwrapped.single_action_space
+        if ms_space.shape != (action_dim,):
+            self._env.close()
+            raise RuntimeError(f"ManiSkillEnv({task}): ManiSkill's {self.control_mode} action space is {ms_space.shape}, "
+                               f"expected ({action_dim},): tasks.ACTION_NAMES does not match this mani-skill.")
+        self.action_space = gym.spaces.Box(ms_space.low.astype(np.float32), ms_space.high.astype(np.float32),
+                                           dtype=np.float32)
         self._raw_obs: dict | None = None
         self._first_object_pose: np.ndarray | None = None
         self._elapsed = 0

@@ -7,7 +7,7 @@ Checked against mani-skill 3.0.1 (`mani_skill/envs/tasks/tabletop/*.py`):
 | PickCube-v1 | `cube` (18) | `goal_site` (19, hidden from cameras) | panda | pd_ee_delta_pos | 100 |
 | StackCube-v1 | `cubeA` (18) | `cubeB` (19) | panda | pd_ee_delta_pos | 200 |
 | PegInsertionSide-v1 | `peg` (18) | `box` (19) | panda_wristcam | pd_ee_delta_pose | 300 |
-| PlugCharger-v1 | `charger` (18) | `receptacle` (19) | panda_wristcam | pd_ee_delta_pose | 300 |
+| PlugCharger-v1 | `charger` (18) | `receptacle` (19) | panda_wristcam | pd_joint_pos | 300 |
 | PushCube-v1 | `obj` (18) | first-frame pose of `obj` | panda | pd_ee_delta_pos | 100 |
 | PokeCube-v1 | `cube` (18; `peg` 19 is the tool) | first-frame pose of `cube` | panda | pd_ee_delta_pos | 100 |
 
@@ -27,6 +27,12 @@ Choices and why:
   hard-coded: they differ between robots (with `panda_wristcam`, 13 is `panda_rightfinger` and 14/15 are
   the camera mount, which must not enter the cloud). The ids in `expected_segmentation_ids` document
   what mani-skill 3.0.1 assigns (the tests check them).
+* Control modes: end-effector deltas as ManiSkill's DP baseline (pd_ee_delta_pos for Pick, Push, Stack and
+  Poke, pd_ee_delta_pose for PegInsertionSide), except PlugCharger, which keeps the motion planner's own
+  pd_joint_pos (absolute joint targets, 7 joints + gripper). Its insertion leaves millimetres: of 21 planned
+  demos (seeds 0-35) ManiSkill's conversion to pd_ee_delta_pose kept 11, and only 6 of those succeeded again
+  when replayed open loop from the same seed (6/21 usable), while the planned pd_joint_pos actions replayed
+  open loop succeed on 17/21.
 * Step caps: ManiSkill's DP baseline evaluates StackCube at 100 steps, but ManiSkill's own motion-planned
   StackCube demos need up to ~125 (converted to pd_ee_delta_pos, 90-102 on seeds 0-1), so the cap is 200.
 * Cameras are 256x256 (the cube gets ≈100 points instead of ≈25 at 128x128; same step time on llvmpipe).
@@ -45,8 +51,15 @@ GRIPPER_LINK_NAMES = (
 )
 QPOS_NAMES = tuple(f"panda_joint{i}" for i in range(1, 8)) + ("panda_finger_joint1", "panda_finger_joint2")
 TCP_POSE_NAMES = ("tcp_x", "tcp_y", "tcp_z", "tcp_qw", "tcp_qx", "tcp_qy", "tcp_qz")
-#: Control modes this adapter supports and their action sizes (3 or 6 arm dims + 1 gripper).
-ACTION_DIMS = {"pd_ee_delta_pos": 4, "pd_ee_delta_pose": 7}
+#: Action entry names per control mode this adapter supports (arm dims, then the gripper: -1 closes, +1 opens
+#: for the delta modes; pd_joint_pos: absolute joint targets in rad and the gripper target).
+ACTION_NAMES = {
+    "pd_ee_delta_pos": ("dx", "dy", "dz", "gripper"),
+    "pd_ee_delta_pose": ("dx", "dy", "dz", "drx", "dry", "drz", "gripper"),
+    "pd_joint_pos": (*(f"joint_{i}" for i in range(1, 8)), "gripper"),
+}
+#: Action size per control mode.
+ACTION_DIMS = {mode: len(names) for mode, names in ACTION_NAMES.items()}
 #: Generous default crop box (m, world frame): the table top is z = 0, the robot base at x = -0.615.
 WORKSPACE_MIN = (-0.45, -0.55, -0.01)
 WORKSPACE_MAX = (0.55, 0.55, 0.60)
@@ -125,6 +138,11 @@ class ManiSkillTaskSpec:
             raise ValueError(f"control_mode={mode!r} is not supported; use one of {sorted(ACTION_DIMS)}.")
         return ACTION_DIMS[mode]
 
+    def action_names(self, control_mode: str | None = None) -> list[str]:
+        """Names of the action entries for `control_mode` (default: the spec's)."""
+        self.action_dim(control_mode)  # validates the mode
+        return list(ACTION_NAMES[control_mode or self.control_mode])
+
 
 TASKS: dict[str, ManiSkillTaskSpec] = {
     spec.env_id: spec
@@ -167,7 +185,7 @@ TASKS: dict[str, ManiSkillTaskSpec] = {
         ManiSkillTaskSpec(
             env_id="PlugCharger-v1",
             description="Pick up the charger and plug it into the receptacle.",
-            control_mode="pd_ee_delta_pose",
+            control_mode="pd_joint_pos",
             robot_uids="panda_wristcam",
             max_episode_steps=300,
             source_actor="charger",

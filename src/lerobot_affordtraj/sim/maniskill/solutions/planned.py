@@ -9,8 +9,9 @@ Three stages, each one's losses reported by seed (`PlannedDemos`):
    first (`planner_overlay`: a `pip install --target` directory made once, in the user cache). Everything
    else (mani-skill, SAPIEN, torch) is this venv's: those wheels are built against numpy 2 and run with 1.26.
 2. **convert** — `python -m mani_skill.trajectory.replay_trajectory -c <control mode> -o none --save-traj`
-   re-expresses the joint-space demos in the evaluation control mode (pd_ee_delta_pos / pd_ee_delta_pose). It
-   replays each one and keeps only those that still succeed.
+   re-expresses the joint-space demos in the evaluation control mode (pd_ee_delta_pos for StackCube,
+   pd_ee_delta_pose for PegInsertionSide). It replays each one and keeps only those that still succeed.
+   PlugCharger is evaluated in the planner's own pd_joint_pos (`tasks.py` says why): no conversion.
 3. **record** — `ReplaySolution` plays one converted action sequence open loop in our `ManiSkillEnv`, from
    the same seed (the initial state is identical: the `panda` and `panda_wristcam` robots differ only in the
    wrist camera; `tests/sim/test_planned_demos.py` checks it), and `demos.generate_demos` records it with
@@ -33,9 +34,12 @@ logger = logging.getLogger(__name__)
 PLANNED_TASKS = ("StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1")
 #: Pinned numpy-1 stack for mplib 0.1.1.
 PLANNER_OVERLAY_PACKAGES = ("numpy==1.26.4", "scipy==1.14.1")
-#: Expected fraction of planned demos that survive conversion to the task's control mode (measured on 30
-#: demos: pd_ee_delta_pos 100 % Stack; pd_ee_delta_pose 80 % Peg, 60 % Plug), used to size the plan.
-EXPECTED_CONVERSION_YIELD = {"StackCube-v1": 0.95, "PegInsertionSide-v1": 0.75, "PlugCharger-v1": 0.55}
+#: The planner's own control mode (its demos need no conversion in it).
+PLANNER_CONTROL_MODE = "pd_joint_pos"
+#: Expected fraction of successful plans that end as recorded demos (conversion, then the open-loop replay),
+#: used to size the plan. Measured: Stack 34/34 converted, 30/33 replayed; Peg 14/16 converted, 10/10
+#: replayed; Plug (pd_joint_pos, no conversion) 17/21 replayed.
+EXPECTED_YIELD = {"StackCube-v1": 0.85, "PegInsertionSide-v1": 0.8, "PlugCharger-v1": 0.75}
 
 
 def default_overlay_dir() -> Path:
@@ -97,9 +101,10 @@ class PlannedDemos:
 
     def summary(self) -> dict:
         tried = len(self.planned_seeds) + len(self.plan_failed_seeds)
+        converted = f"{len(self.actions)}/{len(self.planned_seeds)}"
         return {
             "planner": f"{len(self.planned_seeds)}/{tried}",
-            "conversion": f"{len(self.actions)}/{len(self.planned_seeds)}",
+            "conversion": "none needed" if self.control_mode == PLANNER_CONTROL_MODE else converted,
             "plan_failed_seeds": self.plan_failed_seeds,
             "convert_failed_seeds": self.convert_failed_seeds,
         }
@@ -139,6 +144,9 @@ def plan_and_convert(
     demos = PlannedDemos(task, control_mode, planned_seeds=sorted(plans))
     last = max(plans) if plans else -1
     demos.plan_failed_seeds = [s for s in range(last + 1) if s not in plans]
+    if control_mode == PLANNER_CONTROL_MODE:
+        demos.actions = plans
+        return demos
     logger.info("%s: converting to %s (log: %s)", task, control_mode, work_dir / "convert.log")
     _run(
         [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(planned),
