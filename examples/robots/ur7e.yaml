@@ -1,6 +1,7 @@
 # UR7e + Robotiq gripper + one RealSense D4xx (colour + depth), recorded with a teleoperator:
 #
-#   lerobot-record --config_path=examples/robots/ur7e.yaml --teleop.type=<your teleoperator> ...
+#   lerobot-record --config_path=examples/robots/ur7e.yaml --robot.freedrive=true \
+#     --teleop.type=affordtraj_ur7e_freedrive --teleop.robot_ip=192.168.1.10 ...
 #
 # Any field can be overridden on the command line (e.g. --robot.robot_ip=10.0.0.5). Every robot field is
 # documented in AffordTrajUR7eConfig (src/lerobot_affordtraj/robots/affordtraj_ur7e/config_affordtraj_ur7e.py).

@@ -20,7 +20,11 @@ from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers -
 from .robots.affordtraj_ur7e import AffordTrajUR7eConfig  # noqa: F401  (registers --robot.type=affordtraj_ur7e)
 from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)
 from .sim.synthetic_env import SyntheticEnvConfig
-from .teleoperators import AffordTrajA1LeaderConfig, AffordTrajScriptedConfig  # noqa: F401  (registers --teleop.type=...)
+from .teleoperators import (  # noqa: F401  (registers the --teleop.type=affordtraj_* teleoperators)
+    AffordTrajA1LeaderConfig,
+    AffordTrajScriptedConfig,
+    AffordTrajUR7eFreedriveConfig,
+)
 
 maybe_enable_from_env()  # AFFORDTRAJ_FAST_DATASET=1: faster lerobot-train data loading (see fast_dataset.py)
 

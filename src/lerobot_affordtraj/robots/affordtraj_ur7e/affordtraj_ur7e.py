@@ -3,7 +3,9 @@
 Control cycle (`send_action`): wait until one servo period has passed since the previous command, read the
 arm's state, validate/clamp/rate-limit the action (`SafeJointCommand`), shorten it if its TCP would leave the
 workspace box, send servoJ for one period, feed the watchdog, and command the gripper only when its target
-changed. The returned dict is what was really sent.
+changed. The returned dict is what was really sent. With `freedrive` (hand-guided recording) the cycle never
+commands the arm: it checks that the action's joints are the measured ones, keeps the arm in freedrive and moves
+the gripper.
 
 Faults stop the arm (`servoStop`) and raise, and the robot then refuses further use until it is disconnected and
 connected again: a lost or stalled connection (`ConnectionError`), a protective or emergency stop
@@ -254,6 +256,8 @@ class AffordTrajUR7e(Robot):
             t0 = time.monotonic()
             state = self._read_state()
             current = list(state.q) + ([self._gripper_measured] if self.gripper is not None else [])
+            if self.config.freedrive:
+                return self._freedrive_cycle(action, state, current, t0)
             target = self.safety.apply(action, current)
             q_cmd, shortened = limit_to_workspace(
                 state.q, target[:6], *self._workspace, self.config.tcp_offset
@@ -277,6 +281,36 @@ class AffordTrajUR7e(Robot):
                     self._gripper_raw_sent = raw
                 sent[GRIPPER_KEY] = float(target[6])
             self._check_deadline(t0, "after the gripper command")
+        return sent
+
+    def _freedrive_cycle(self, action: dict, state: URState, current: list[float], t0: float) -> dict:
+        """`send_action` in freedrive: the arm is the operator's; check the action, move only the gripper."""
+        self.safety.apply(action, current)  # keys, length, NaN (raises with nothing sent)
+        wanted = np.array([float(action[key]) for key in JOINT_KEYS])
+        gap = float(np.abs(wanted - state.q).max())
+        if gap > self.config.freedrive_tolerance:
+            raise ValueError(
+                f"{self}: in freedrive the action's joints must be the measured ones, but they differ by "
+                f"{gap:.3f} rad (freedrive_tolerance={self.config.freedrive_tolerance}); record with "
+                "--teleop.type=affordtraj_ur7e_freedrive on this robot's address. Nothing was sent."
+            )
+        try:
+            if not self._streaming:
+                self.driver.start_freedrive()
+                self._streaming = True
+            self.driver.kick_watchdog()
+        except ConnectionError as err:
+            self._fail(ConnectionError(f"{self}: {err} The arm was stopped."))
+        self._last_command_t = self._last_kick_t = time.monotonic()
+        sent = dict(zip(JOINT_KEYS, map(float, state.q), strict=True))
+        if self.gripper is not None:
+            target = min(max(float(action[GRIPPER_KEY]), 0.0), 1.0)
+            raw = self.gripper.to_raw(target)
+            if raw != self._gripper_raw_sent:
+                self._gripper_call(self.gripper.move, target)
+                self._gripper_raw_sent = raw
+            sent[GRIPPER_KEY] = target
+        self._check_deadline(t0, "after the gripper command")
         return sent
 
     # ------------------------------------------------------------------ faults

@@ -75,6 +75,15 @@ class AffordTrajUR7eConfig(RobotConfig):
             command (pacing excluded); a slower cycle stops the arm and raises.
         command_timeout_s: When no `send_action` arrives for this long [s] (e.g. while a dataset episode is
             saved), servoing is ended (`servoStop`); the next command starts it again from where the arm is.
+        freedrive: Kinesthetic recording: the operator guides the arm by hand (the controller's freedrive /
+            teach mode, entered at the first `send_action` and again after every pause) while
+            `lerobot-record` records; `send_action` then never commands the arm, only the gripper, and
+            returns the measured joints. The action's joints must be the measured ones (within
+            `freedrive_tolerance`), which is what the `affordtraj_ur7e_freedrive` teleoperator sends. Freedrive
+            ends at disconnect, on every fault, and after `command_timeout_s` without a command (the arm then
+            holds where it is). Never for rollouts.
+        freedrive_tolerance: Largest difference [rad] between an action's joints and the measured joints in
+            freedrive (a larger one means the teleoperator is not reading this arm).
         external_control_urcap: Run ur_rtde's control script through the ExternalControl URCap (needed on
             PolyScope X and when the robot is not in remote control) instead of uploading it.
         use_gripper: Whether a Robotiq gripper is attached (adds `gripper.pos`).
@@ -117,6 +126,8 @@ class AffordTrajUR7eConfig(RobotConfig):
     connect_timeout_s: float = 5.0
     cycle_deadline_s: float = 0.1
     command_timeout_s: float = 0.5
+    freedrive: bool = False
+    freedrive_tolerance: float = 0.05
     external_control_urcap: bool = False
     # Gripper
     use_gripper: bool = True
@@ -151,6 +162,7 @@ class AffordTrajUR7eConfig(RobotConfig):
             "gripper_timeout_s",
             "gripper_activation_timeout_s",
             "tcp_check_tolerance",
+            "freedrive_tolerance",
         ):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

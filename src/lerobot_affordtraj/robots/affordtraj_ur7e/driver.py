@@ -78,7 +78,12 @@ class URDriver(abc.ABC):
 
     @abc.abstractmethod
     def stop(self) -> None:
-        """End servoing and decelerate the arm to rest. Never raises (it is called while handling faults)."""
+        """End servoing (and freedrive) and decelerate the arm to rest. Never raises (it is called while
+        handling faults)."""
+
+    @abc.abstractmethod
+    def start_freedrive(self) -> None:
+        """Let an operator move the arm by hand (the controller's teach mode) until `stop`."""
 
     @abc.abstractmethod
     def arm_watchdog(self, min_frequency: float) -> None:
@@ -159,6 +164,7 @@ class RtdeURDriver(URDriver):
         # ur_rtde's interfaces are not thread safe; the follower's watchdog keepalive calls from a thread.
         self._lock = threading.RLock()
         self._t_cycle = None
+        self._freedrive = False
         self._last_timestamp: float | None = None
         self._last_change = 0.0
 
@@ -274,10 +280,23 @@ class RtdeURDriver(URDriver):
             self._t_cycle = None
             if self._control is None:
                 return
+            calls = ["servoStop"] + (["endTeachMode"] if self._freedrive else [])
+            self._freedrive = False
+            for name in calls:
+                try:
+                    getattr(self._control, name)()
+                except Exception as err:  # noqa: BLE001 - stop must never raise while handling another fault
+                    logger.error("%s on the UR controller %s failed: %s", name, self.host, err)
+
+    def start_freedrive(self) -> None:
+        with self._lock:
             try:
-                self._control.servoStop()
-            except Exception as err:  # noqa: BLE001 - stop must never raise while handling another fault
-                logger.error("servoStop on the UR controller %s failed: %s", self.host, err)
+                ok = self._require_control().teachMode()
+            except Exception as err:
+                raise ConnectionError(f"teachMode on the UR controller {self.host} failed: {err}") from err
+            if ok is False:
+                raise ConnectionError(f"The UR controller {self.host} refused teachMode (freedrive).")
+            self._freedrive = True
 
     def arm_watchdog(self, min_frequency: float) -> None:
         with self._lock:
