@@ -40,7 +40,9 @@ class QuickstartConfig:
     demo_seed: First demo seed.
     steps: Training steps.
     batch_size: Training batch size.
-    num_workers: Data-loader workers.
+    num_workers: Data-loader workers. 0 (load in the training process) is the fastest on a 2-core machine:
+        measured 0.67 s/step against 1.8 s/step with 2 workers, whose processes compete with training for
+        the cores (the fast dataset path leaves little loading work to hide).
     eval_episodes: Held-out evaluation episodes.
     eval_seed: First evaluation seed (demo seeds start at demo_seed; keep them disjoint).
     anchor_mode: "perception" (RGB-D retrieval + transfer at eval; needs env.perception) or "privileged".
@@ -51,9 +53,9 @@ class QuickstartConfig:
     conditioning: str = "full"
     num_demos: int = 30
     demo_seed: int = 0
-    steps: int = 1200
+    steps: int = 2400
     batch_size: int = 32
-    num_workers: int = 2
+    num_workers: int = 0
     eval_episodes: int = 50
     eval_seed: int = 10_000
     anchor_mode: str = "perception"
@@ -178,7 +180,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", "--policy.preset=small",
         f"--policy.conditioning={cfg.conditioning}", f"--dataset.repo_id=local/{name}", f"--dataset.root={data}",
         f"--steps={cfg.steps}", f"--batch_size={cfg.batch_size}", f"--num_workers={cfg.num_workers}",
-        f"--save_freq={cfg.steps}", "--log_freq=50", f"--output_dir={train_dir}",
+        f"--save_freq={max(cfg.steps // 2, 1)}", "--log_freq=50", f"--output_dir={train_dir}",
         f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
         f"--policy.anchor_mode={cfg.anchor_mode}", "--wandb.enable=false",
