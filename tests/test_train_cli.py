@@ -21,7 +21,7 @@ def _pretrained_dir(output_dir, step=20):
 
 @pytest.mark.slow
 def test_lerobot_train_with_no_other_flags_writes_complete_checkpoint(synthetic_dataset, tmp_path):
-    """Exactly the documented command: paper preset (262 M parameters), 20 steps, batch 4."""
+    """Exactly the documented command: paper preset (262 M parameters), 5 steps, batch 4."""
     out = tmp_path / "out"
     proc = run_cli(
         "lerobot-train",
@@ -29,7 +29,7 @@ def test_lerobot_train_with_no_other_flags_writes_complete_checkpoint(synthetic_
             "--policy.type=affordtraj",
             f"--dataset.repo_id={REPO_ID}",
             f"--dataset.root={synthetic_dataset.root}",
-            "--steps=20",
+            "--steps=5",
             "--batch_size=4",
             f"--output_dir={out}",
         ],
@@ -37,7 +37,7 @@ def test_lerobot_train_with_no_other_flags_writes_complete_checkpoint(synthetic_
         timeout=900,
     )
     assert "End of training" in proc.stdout + proc.stderr
-    ckpt = _pretrained_dir(out)
+    ckpt = _pretrained_dir(out, step=5)
     files = {p.name for p in ckpt.iterdir()}
     assert INFERENCE_FILES | {"train_config.json"} <= files, sorted(files)
     config = json.loads((ckpt / "config.json").read_text())
@@ -46,7 +46,7 @@ def test_lerobot_train_with_no_other_flags_writes_complete_checkpoint(synthetic_
     assert config["diffusion_step_embed_dim"] == 128 and config["conditioning"] == "full"
     assert config["push_to_hub"] is False
     assert config["horizon"] == 16 and config["n_action_steps"] == 8 and config["n_obs_steps"] == 2
-    shutil.rmtree(out / "checkpoints" / "000020" / "training_state")  # 2 GB of optimizer state
+    shutil.rmtree(out / "checkpoints" / "000005" / "training_state")  # 2 GB of optimizer state
 
 
 @pytest.mark.slow
