@@ -169,10 +169,18 @@ def test_rtde_connection_drop_mid_episode(tmp_path, scene_files, caplog):
 
 
 # ---------------------------------------------------------------- record: Ctrl-C
-def test_ctrl_c_during_record(tmp_path, scene_files):
+@pytest.fixture
+def python_sigint():
+    """Python's own SIGINT handler (KeyboardInterrupt) for the test, as in a terminal. A process started with
+    SIGINT ignored (`nohup ... &`, some CI runners) inherits SIG_IGN and Python then installs no handler."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
+def test_ctrl_c_during_record(tmp_path, scene_files, python_sigint):
     """A real SIGINT in the 3rd control step of episode 2 (inside servoJ, the worst moment): KeyboardInterrupt
     leaves `record()` after its `finally` finalized the dataset and disconnected the robot (servoStop)."""
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     bag, calib, teleop = scene_files
     root = tmp_path / "rec"
     with UR7eRig() as rig, watch_episodes() as watch:
@@ -272,14 +280,13 @@ def test_object_lost_at_rollout(tmp_path, scene_files, checkpoint, caplog):
 
 
 # ---------------------------------------------------------------- rollout: Ctrl-C
-def test_ctrl_c_during_rollout(tmp_path, scene_files, checkpoint, caplog):
+def test_ctrl_c_during_rollout(tmp_path, scene_files, checkpoint, caplog, python_sigint):
     """A real SIGINT in the 2nd control step of episode 1 (LeRobot's episode 0): `rollout()`'s own handler turns
     it into a graceful shutdown (no exception). LeRobot finishes that episode's reset phase (the arm is driven
     home), saves the interrupted episode (2 frames) as a normal one, disconnects (servoStop) and logs "Rollout
     finished". (`return_to_initial_position=False` only skips the second homing at teardown, to save time.)"""
     from lerobot.scripts.lerobot_rollout import rollout
 
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
     bag, calib, _ = scene_files
     root = tmp_path / "rollout"
     caplog.set_level(logging.INFO)

@@ -260,7 +260,7 @@ def test_env_config_validation_and_perception_features():
     with pytest.raises(ValueError, match="fps"):
         ManiSkillEnvConfig(fps=30)
     with pytest.raises(ValueError, match="control_mode"):
-        ManiSkillEnvConfig(control_mode="pd_joint_pos")
+        ManiSkillEnvConfig(control_mode="pd_joint_vel")
     cfg = ManiSkillEnvConfig(task="PegInsertionSide-v1", perception=True, camera_size=128)
     assert cfg.features["action"].shape == (7,)
     assert cfg.features["pixels/base_camera"].shape == (128, 128, 3)
