@@ -57,15 +57,9 @@ def teleop(fake_ur, commands):
 
 
 def connect_with_operator(teleop_obj, commands):
-    """Connect (opening the FIFO's read end) and return the operator's write end."""
-    import threading
-
-    writer = {}
-    opener = threading.Thread(target=lambda: writer.setdefault("f", open(commands, "w", buffering=1)))
-    opener.start()
+    """Connect (opening the FIFO's read end, non-blocking) and return the operator's write end."""
     teleop_obj.connect()
-    opener.join(timeout=5)
-    return writer["f"]
+    return open(commands, "w", buffering=1)
 
 
 def test_registered_and_needs_the_robot_address():
@@ -77,7 +71,7 @@ def test_registered_and_needs_the_robot_address():
 
 
 def test_hand_guided_recording_cycle(teleop, commands, make_robot, control, fake_ur, gripper_server):
-    robot = make_robot(freedrive=True)
+    robot = make_robot(freedrive=True, command_timeout_s=60.0)  # no idle pause between the commands below
     robot.connect()
     for name in MOTION_METHODS:  # connect moves nothing and does not enter freedrive yet
         assert not getattr(control, name).called, name
@@ -143,3 +137,20 @@ def test_stale_state_raises(teleop, commands, fake_ur):
             t.get_action()
             time.sleep(0.05)
     operator.close()
+
+
+def test_disconnect_never_waits_for_the_operator(teleop, commands):
+    """The operator's end stays open and silent: disconnect still returns at once."""
+    t = teleop()
+    operator = connect_with_operator(t, commands)
+    t0 = time.monotonic()
+    t.disconnect()
+    assert time.monotonic() - t0 < 1.5 and not t.is_connected
+    operator.close()
+
+
+def test_missing_command_file_names_the_field(teleop, tmp_path):
+    t = teleop(gripper_commands_path=str(tmp_path / "nope.fifo"))
+    with pytest.raises(FileNotFoundError, match="gripper_commands_path"):
+        t.connect()
+    assert not t.is_connected

@@ -3,10 +3,12 @@
 `lerobot-record` stores the teleoperator's action (not what the robot returns), so the joints have to come
 from here: a read-only RTDE receive connection to the controller (`driver.RtdeURDriver`'s state reading,
 with its stale-state check). The gripper target comes from lines on standard input (or a file / FIFO), read
-by a daemon thread so `get_action` never blocks on the operator.
+by a thread that polls the descriptor, so neither `get_action` nor `disconnect` ever waits on the operator.
 """
 
 import logging
+import os
+import select
 import sys
 import threading
 
@@ -60,7 +62,9 @@ class AffordTrajUR7eFreedrive(Teleoperator):
         self.gripper = float(config.gripper_start)
         self._lock = threading.Lock()
         self._reader: threading.Thread | None = None
-        self._stream = None
+        self._stop = threading.Event()
+        self._fd: int | None = None
+        self._owns_fd = False  # False for standard input (never closed here)
 
     @property
     def action_features(self) -> dict[str, type]:
@@ -89,13 +93,42 @@ class AffordTrajUR7eFreedrive(Teleoperator):
             raise DeviceAlreadyConnectedError(f"{self} is already connected.")
         self.state.connect()
         path = self.config.gripper_commands_path
-        self._stream = sys.stdin if path == "-" else open(path)  # noqa: SIM115 - closed in disconnect
+        try:
+            # Non-blocking: a FIFO opens without a writer, and reads never block the reader thread.
+            self._owns_fd = path != "-"
+            self._fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK) if self._owns_fd else sys.stdin.fileno()
+        except OSError as err:
+            self.state.disconnect()
+            raise FileNotFoundError(
+                f"{self}: cannot open `gripper_commands_path` {path!r} ({err}); use '-' for the terminal."
+            ) from err
+        self._stop.clear()
         self._reader = threading.Thread(target=self._read_commands, name=f"{self}_gripper", daemon=True)
         self._reader.start()
         logger.info("%s: guide the arm by hand; type c + Enter to close the gripper, o to open, Enter to toggle.", self)
 
+    def _lines(self):
+        """Complete lines from the command descriptor until `disconnect` (polled every 0.1 s)."""
+        pending = b""
+        while not self._stop.is_set():
+            ready, _, _ = select.select([self._fd], [], [], 0.1)
+            if not ready:
+                continue
+            try:
+                data = os.read(self._fd, 4096)
+            except BlockingIOError:
+                continue
+            if not data:  # EOF: a FIFO without a writer (one may open it again), or a closed terminal
+                if not self._owns_fd:
+                    return
+                self._stop.wait(0.1)
+                continue
+            pending += data
+            *lines, pending = pending.split(b"\n")
+            yield from (line.decode(errors="replace") for line in lines)
+
     def _read_commands(self) -> None:
-        for line in self._stream:
+        for line in self._lines():
             command = line.strip().lower()
             with self._lock:
                 if command in GRIPPER_COMMANDS:
@@ -120,6 +153,10 @@ class AffordTrajUR7eFreedrive(Teleoperator):
 
     def disconnect(self) -> None:
         self.state.disconnect()
-        if self._stream is not None and self._stream is not sys.stdin:
-            self._stream.close()  # ends the reader thread
-        self._stream = None
+        self._stop.set()
+        if self._reader is not None:
+            self._reader.join(timeout=1.0)
+            self._reader = None
+        if self._fd is not None and self._owns_fd:
+            os.close(self._fd)
+        self._fd = None
