@@ -275,13 +275,17 @@ class AffordTrajUR7e(Robot):
                 self._fail(ConnectionError(f"{self}: {err} The arm was stopped."))
             sent = dict(zip(JOINT_KEYS, map(float, q_cmd), strict=True))
             if self.gripper is not None:
-                raw = self.gripper.to_raw(target[6])
-                if raw != self._gripper_raw_sent:
-                    self._gripper_call(self.gripper.move, target[6])
-                    self._gripper_raw_sent = raw
-                sent[GRIPPER_KEY] = float(target[6])
+                sent[GRIPPER_KEY] = self._command_gripper(float(target[6]))
             self._check_deadline(t0, "after the gripper command")
         return sent
+
+    def _command_gripper(self, target: float) -> float:
+        """Move the gripper to `target` (0 open ... 1 closed) when its Robotiq position changed; returns it."""
+        raw = self.gripper.to_raw(target)
+        if raw != self._gripper_raw_sent:
+            self._gripper_call(self.gripper.move, target)
+            self._gripper_raw_sent = raw
+        return target
 
     def _freedrive_cycle(self, action: dict, state: URState, current: list[float], t0: float) -> dict:
         """`send_action` in freedrive: the arm is the operator's; check the action, move only the gripper."""
@@ -304,12 +308,7 @@ class AffordTrajUR7e(Robot):
         self._last_command_t = self._last_kick_t = time.monotonic()
         sent = dict(zip(JOINT_KEYS, map(float, state.q), strict=True))
         if self.gripper is not None:
-            target = min(max(float(action[GRIPPER_KEY]), 0.0), 1.0)
-            raw = self.gripper.to_raw(target)
-            if raw != self._gripper_raw_sent:
-                self._gripper_call(self.gripper.move, target)
-                self._gripper_raw_sent = raw
-            sent[GRIPPER_KEY] = target
+            sent[GRIPPER_KEY] = self._command_gripper(min(max(float(action[GRIPPER_KEY]), 0.0), 1.0))
         self._check_deadline(t0, "after the gripper command")
         return sent
 

@@ -193,12 +193,7 @@ class RtdeURDriver(URDriver):
             if self._control_factory is _rtde_control_factory:
                 _import_ur_rtde("rtde_control")
             self._check_reachable()
-            try:
-                self._receive = self._receive_factory(self.host, self.receive_frequency, list(RTDE_VARIABLES))
-            except ImportError:
-                raise
-            except Exception as err:
-                raise ConnectionError(f"RTDE receive interface to {self.host} failed: {err}") from err
+            self._open_receive()
             try:
                 self._control = self._control_factory(
                     self.host, 1.0 / self.servo_period, self.use_external_control_urcap
@@ -213,6 +208,15 @@ class RtdeURDriver(URDriver):
                 ) from err
             self._t_cycle = None
             self._last_timestamp = None
+
+    def _open_receive(self) -> None:
+        """Open the RTDE state stream (ConnectionError if the controller refuses it)."""
+        try:
+            self._receive = self._receive_factory(self.host, self.receive_frequency, list(RTDE_VARIABLES))
+        except ImportError:
+            raise
+        except Exception as err:
+            raise ConnectionError(f"RTDE receive interface to {self.host} failed: {err}") from err
 
     # --- state ---
     def read_state(self) -> URState:

@@ -16,7 +16,7 @@ from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from ...robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_KEY, JOINT_KEYS
-from ...robots.affordtraj_ur7e.driver import RTDE_VARIABLES, RtdeURDriver
+from ...robots.affordtraj_ur7e.driver import RtdeURDriver
 from .config_affordtraj_ur7e_freedrive import AffordTrajUR7eFreedriveConfig
 
 logger = logging.getLogger(__name__)
@@ -34,12 +34,7 @@ class _ReceiveOnly(RtdeURDriver):
 
     def connect(self) -> None:
         self._check_reachable()
-        try:
-            self._receive = self._receive_factory(self.host, self.receive_frequency, list(RTDE_VARIABLES))
-        except ImportError:
-            raise
-        except Exception as err:
-            raise ConnectionError(f"RTDE receive interface to {self.host} failed: {err}") from err
+        self._open_receive()
 
     def disconnect(self) -> None:
         self._close_receive()
