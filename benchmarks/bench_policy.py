@@ -180,15 +180,23 @@ def main():
         },
         args.repeats,
     )
+    # The paper's pose sampler (its U-Net, 50 DDIM steps; the default before the MLP denoiser) beside ours.
+    paper_pose = affordtraj_policy("small", "full", dev, pose_denoiser="unet", pose_num_inference_steps=50)
     chunk = interleaved(
-        {"affordtraj": time_chunk(ours, "affordtraj", dev), "diffusion": time_chunk(theirs, "diffusion", dev)},
+        {"affordtraj": time_chunk(ours, "affordtraj", dev), "diffusion": time_chunk(theirs, "diffusion", dev),
+         "affordtraj, pose U-Net x 50 DDIM": time_chunk(paper_pose, "affordtraj", dev)},
         max(args.repeats, 10),
     )
+    pose_cfg = ours.config
+    print(f"affordtraj pose sampler: {pose_cfg.pose_denoiser}, {pose_cfg.pose_num_inference_steps} DDIM steps")
     for name in ("affordtraj", "diffusion"):
         print(f"{name:10s}: train step {train[name] * 1e3:8.1f} ms   select_action per 8-action chunk "
-              f"(10 DDIM steps) {chunk[name] * 1e3:7.1f} ms")
+              f"(10 action DDIM steps) {chunk[name] * 1e3:7.1f} ms")
+    name = "affordtraj, pose U-Net x 50 DDIM"
+    print(f"{name}: select_action per 8-action chunk {chunk[name] * 1e3:7.1f} ms")
     print(f"ratio affordtraj/diffusion: train step {train['affordtraj'] / train['diffusion']:.2f}x, "
-          f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x")
+          f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x (pose U-Net x 50: "
+          f"{chunk[name] / chunk['diffusion']:.2f}x)")
 
     if not args.skip_paper_timing:
         print("\n== paper preset: chunk latency (batch 1) ==")

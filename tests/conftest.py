@@ -26,11 +26,12 @@ def offline_env(tmp_root: Path) -> dict:
     return env
 
 
-def run_cli(name: str, args: list[str], tmp_root: Path, timeout: float = 600) -> subprocess.CompletedProcess:
+def run_cli(name: str, args: list[str], tmp_root: Path, timeout: float = 600,
+            extra_env: dict | None = None) -> subprocess.CompletedProcess:
     """Run an installed console script (e.g. `lerobot-train`) of this venv; fail with its output."""
     proc = subprocess.run(
         [str(BIN / name), *args],
-        env=offline_env(tmp_root),
+        env={**offline_env(tmp_root), **(extra_env or {})},
         capture_output=True,
         text=True,
         timeout=timeout,

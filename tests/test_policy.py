@@ -40,12 +40,12 @@ def test_training_reduces_both_losses(synthetic_dataset):
         return {k: sum(i[k] for i in infos) / 8 for k in ("action_loss", "pose_loss")}
 
     before = mean_losses()
-    for _ in range(60):
+    for _ in range(150):
         opt.zero_grad()
         policy.forward(batch)[0].backward()
         opt.step()
     after = mean_losses()
-    print(f"losses before {before} after 60 steps {after}")
+    print(f"losses before {before} after 150 steps {after}")
     assert after["action_loss"] < 0.7 * before["action_loss"]
     assert after["pose_loss"] < before["pose_loss"]  # learning the poses properly: test_pose_trajectory.py
 

@@ -1,5 +1,5 @@
 """Pose-trajectory diffusion: unit, sign-canonical outputs; deterministic DDIM; bad history rejected;
-learns constant-velocity motion."""
+learns screw motions (constant linear and angular velocity of T_k = D^k T_0)."""
 
 import pytest
 import torch
@@ -29,7 +29,7 @@ def constant_velocity_batch(b: int, g: torch.Generator, steps: int = 6):
 
 
 def small_model(**kw):
-    return PoseTrajectoryDiffusion(translation_scale=0.05, **kw)
+    return PoseTrajectoryDiffusion(**{"denoiser": "mlp", **kw})
 
 
 def test_samples_are_unit_and_sign_canonical_and_deterministic():
@@ -61,11 +61,10 @@ def test_bad_history_raises():
 
 
 def test_learns_constant_velocity_motion():
-    """600 steps at batch 64 on synthetic constant-velocity data (~1 min here); errors printed per k.
+    """600 steps at batch 64 on synthetic screw motions T_k = D^k T_0 (~10 s here); errors printed per k.
 
-    Stated error (measured here: translation 7.2 / 8.7 / 10.2 / 11.6 mm and rotation 1.4 / 2.0 / 2.3 /
-    2.9 deg at k = 1..4, against 9.7 / 19.5 / 29.2 / 38.9 mm and 2.8 / 5.7 / 8.5 / 11.3 deg for holding the
-    last pose): translation < 15 mm and rotation < 4 deg at every k, both better than holding the last pose.
+    Stated error: translation < 15 mm and rotation < 4 deg at every k, both better than holding the last
+    pose (measured with the MLP denoiser: 0.4 / 1.2 / 2.5 / 3.9 mm and 0.03 deg at k = 1..4).
     """
     torch.manual_seed(0)
     g = torch.Generator().manual_seed(0)

@@ -28,6 +28,7 @@ PRESETS: dict[str, dict] = {
 
 
 TRAJECTORY_SOURCES = ("ground_truth", "noised", "predicted")
+POSE_DENOISERS = ("mlp", "unet")
 
 
 @dataclass(frozen=True)
@@ -92,8 +93,14 @@ class AffordTrajConfig(PreTrainedConfig):
             and `action` go through LeRobot's normalizer with it; the point cloud and every
             geometric key are normalized together by the `affordtraj_geometry_normalizer` step (see
             `processor_affordtraj.py`), so contact points stay consistent with the cloud.
-        drop_n_last_frames: Frames at the end of each episode not used as training start frames
-            (horizon - n_action_steps - n_obs_steps + 1, as in LeRobot's diffusion policy).
+        drop_n_last_frames: Frames at the end of each episode that LeRobot's training sampler never
+            uses as start frames. None (default): 0 when the policy has a pose model, whose loss needs
+            every frame (objects often move in an episode's last frames), else
+            `action_drop_n_last_frames`.
+        action_drop_n_last_frames: Start frames at the end of each episode whose samples the *action*
+            loss ignores (horizon - n_action_steps - n_obs_steps + 1 = 7, LeRobot's diffusion policy's
+            `drop_n_last_frames`). Where the sampler keeps them, the action loss masks them itself (from
+            `action_is_pad`), so the action model sees the same samples either way.
         preset: Architecture preset, "paper" or "small"; fills `down_dims` and
             `diffusion_step_embed_dim` where they are None.
         conditioning: What conditions the action model besides point cloud and state: "dp3" (none),
@@ -120,14 +127,37 @@ class AffordTrajConfig(PreTrainedConfig):
             as at inference; slow: a 50-step DDIM per batch).
         trajectory_noise_translation: Std of the translation noise of "noised", in normalized units.
         trajectory_noise_rotation_deg: Std of the rotation noise (degrees, random axis) of "noised".
-        pose_down_dims: Channel widths of the pose-trajectory U-Net.
-        pose_step_embed_dim: Step-embedding width of the pose-trajectory U-Net.
+        pose_denoiser: Denoiser of the pose-trajectory model: "mlp" (a residual MLP over the flattened
+            H x 6 sequence; cheap at H = 4) or "unet" (the paper's FiLM 1D U-Net).
+        pose_down_dims: Channel widths of the pose-trajectory U-Net ("unet").
+        pose_step_embed_dim: Step-embedding width of the pose-trajectory denoiser.
+        pose_mlp_hidden_dim: Width of the pose MLP's residual blocks ("mlp").
+        pose_mlp_num_blocks: Number of the pose MLP's residual blocks ("mlp").
         pose_num_inference_steps: DDIM steps of the pose-trajectory model.
-        pose_translation_scale: Normalized-unit translation mapped to 1 inside the pose model.
+        pose_condition_on_state: Also condition the pose model on the robot-state history and the
+            object's current pose in the point-cloud frame, so it can foresee the onset of motion (the
+            gripper reaching the object), which the pose history alone cannot. A step beyond the
+            paper; False reproduces it.
+        pose_clip_sample_range: Clip of the pose model's x0 estimate at each DDIM step (its residuals
+            have unit RMS on the training data).
+        pose_scale_fit_batches: Training batches whose residual RMS fixes the pose model's scales.
+        pose_history_noise_mm: Training augmentation of the pose model: per-axis std (mm) of the
+            translation noise put on a sample's pose history (what a 6-D tracker adds at inference).
+        pose_history_noise_deg: Std (deg, random axis) of the rotation noise of that augmentation.
+        pose_history_noise_prob: Fraction of training samples whose history is noised (0: off). The pose
+            model is told which samples are noised, and at inference whether the poses are tracked
+            (`pose_tracked_history`).
+        pose_tracked_history: At inference the object poses come from a 6-D tracker with noise like the
+            augmentation's (real arms, perception) rather than exact (simulation's ground truth).
+        pose_initial_noise: Initial DDIM noise of the pose model at inference: "zero" (the centre of
+            the latent Gaussian: a central, not a random, sample of the future) or "seeded" (a fixed
+            draw from `pose_noise_seed`). Either way tau is a deterministic function of the history.
+        pose_loss_repeats: Diffusion steps and noises drawn per training sample for the pose loss (the
+            pose model's inputs are tiny, so this is a cheap larger batch).
         pose_loss_weight: Weight of the pose-trajectory loss added to the action loss (both models
             train in the same `lerobot-train` run).
-        pose_noise_seed: Seed of the pose model's initial DDIM noise at inference (DDIM is
-            deterministic given the noise, so tau is a deterministic function of the history).
+        pose_noise_seed: Seed of the pose model's initial DDIM noise at inference with
+            `pose_initial_noise="seeded"`.
         affordance_memory_path: Affordance memory file written by `affordtraj-build-memory`; it is loaded
             into the `affordtraj_anchor` preprocessor step when the processors are built, so the checkpoint
             carries it (step safetensors). None: no memory (inference then needs contact points from the
@@ -187,7 +217,8 @@ class AffordTrajConfig(PreTrainedConfig):
             "ACTION": NormalizationMode.MIN_MAX,
         }
     )
-    drop_n_last_frames: int = 7
+    drop_n_last_frames: int | None = None
+    action_drop_n_last_frames: int = 7
 
     # The plugin must not push unless asked (LeRobot's base default is True).
     push_to_hub: bool = False
@@ -215,11 +246,22 @@ class AffordTrajConfig(PreTrainedConfig):
     trajectory_noise_rotation_deg: float = 2.0
 
     # Pose-trajectory diffusion model ("traj" and "full").
+    pose_denoiser: str = "mlp"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
-    pose_num_inference_steps: int = 50
-    pose_translation_scale: float = 0.05
+    pose_mlp_hidden_dim: int = 256
+    pose_mlp_num_blocks: int = 3
+    pose_num_inference_steps: int = 10
+    pose_condition_on_state: bool = True
+    pose_clip_sample_range: float = 5.0
+    pose_scale_fit_batches: int = 20
+    pose_history_noise_mm: float = 2.0
+    pose_history_noise_deg: float = 1.0
+    pose_history_noise_prob: float = 0.5
+    pose_tracked_history: bool = False
+    pose_initial_noise: str = "zero"
     pose_loss_weight: float = 1.0
+    pose_loss_repeats: int = 4
     pose_noise_seed: int = 0
 
     # Anchor contact point at inference (the `affordtraj_anchor` preprocessor step).
@@ -308,11 +350,32 @@ class AffordTrajConfig(PreTrainedConfig):
         if self.conditioning_spec.trajectory is not None:
             if self.n_obs_steps < 2:
                 raise ValueError("conditioning with a trajectory needs n_obs_steps >= 2 (the pose history).")
-            if self.affordance_horizon % (2 ** (len(self.pose_down_dims) - 1)) != 0:
+            if self.pose_denoiser == "unet" and self.affordance_horizon % (2 ** (len(self.pose_down_dims) - 1)):
                 raise ValueError(
                     f"`affordance_horizon` ({self.affordance_horizon}) must be a multiple of "
                     f"2 ** (len(pose_down_dims) - 1) = {2 ** (len(self.pose_down_dims) - 1)}."
                 )
+        if self.pose_initial_noise not in ("zero", "seeded"):
+            raise ValueError(f"`pose_initial_noise` must be 'zero' or 'seeded', got {self.pose_initial_noise!r}.")
+        if not 0 <= self.pose_history_noise_prob <= 1 or self.pose_history_noise_mm < 0 or self.pose_history_noise_deg < 0:
+            raise ValueError("`pose_history_noise_prob` must be in [0, 1] and the noise stds >= 0.")
+        if self.pose_denoiser not in POSE_DENOISERS:
+            raise ValueError(f"`pose_denoiser` must be one of {POSE_DENOISERS}, got {self.pose_denoiser!r}.")
+        if self.drop_n_last_frames is None:
+            has_pose_model = self.conditioning_spec.trajectory is not None
+            self.drop_n_last_frames = 0 if has_pose_model else self.action_drop_n_last_frames
+        if self.drop_n_last_frames < 0 or self.action_drop_n_last_frames < 0:
+            raise ValueError("`drop_n_last_frames` and `action_drop_n_last_frames` must be >= 0.")
+        # The action-loss mask and the pose model's future mask read `action_is_pad` at these positions.
+        needed = self.n_obs_steps + max(
+            self.action_drop_n_last_frames if self.drop_n_last_frames < self.action_drop_n_last_frames else 0,
+            self.affordance_horizon if self.conditioning_spec.trajectory is not None else 0,
+        )
+        if self.horizon < needed:
+            raise ValueError(
+                f"`horizon` ({self.horizon}) must be at least n_obs_steps + action_drop_n_last_frames (when the "
+                f"sampler keeps those frames) and n_obs_steps + affordance_horizon (pose model): {needed}."
+            )
         if self.trajectory_d_model % self.trajectory_num_heads != 0:
             raise ValueError("`trajectory_d_model` must be divisible by `trajectory_num_heads`.")
 

@@ -13,7 +13,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from torch import Tensor, nn
 
-from .affordance.se3 import pose_apply, pose_compose, pose_in_frame, pose_inverse, propagate, quat_canonical, quat_mul
+from .affordance.se3 import perturb_poses, pose_apply, pose_compose, pose_in_frame, pose_inverse, propagate
 from .configuration_affordtraj import AffordTrajConfig
 from .constants import (
     ACTION,
@@ -23,9 +23,10 @@ from .constants import (
     OBS_POINTCLOUD,
     OBS_STATE,
     OBS_TARGET_POSE,
+    POSE_DIM,
 )
 from .nn.encoders import AffordTrajPointCloudEncoder, AffordTrajTrajectoryEncoder, make_mlp
-from .nn.pose_trajectory import PoseTrajectoryDiffusion
+from .nn.pose_trajectory import RESIDUAL_DIM, PoseTrajectoryDiffusion
 from .nn.unet import UnetSpec, make_conditional_unet
 
 
@@ -55,13 +56,19 @@ class AffordTrajPolicy(PreTrainedPolicy):
         Args:
             config: Policy configuration; its `input_features` must already be set (LeRobot's
                 `make_policy` does this from the dataset or env).
-            dataset_stats: Unused (normalization lives in the processors); accepted because LeRobot's
-                factory passes it.
+            dataset_stats: The dataset statistics LeRobot's factory passes. Normalization lives in the
+                processors; the pose model takes from them only the size of the normalized unit in
+                metres (for its history-noise augmentation, given in mm; kept in the checkpoint).
         """
         super().__init__(config)
         config.validate_features()
         self.config = config
         self.model = AffordTrajModel(config)
+        if self.model.pose_model is not None and dataset_stats and OBS_POINTCLOUD in dataset_stats:
+            from .processor_affordtraj import AffordTrajGeometryNormalizerStep
+
+            geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features, dataset_stats)
+            self.model.pose_model.metres_per_unit.fill_(float(geometry.xyz_centre_and_scale()[1]))
         self.reset()
 
     @property
@@ -193,16 +200,24 @@ class AffordTrajModel(nn.Module):
             self.pose_model = PoseTrajectoryDiffusion(
                 history=config.n_obs_steps,
                 horizon=config.affordance_horizon,
+                denoiser=config.pose_denoiser,
                 down_dims=tuple(config.pose_down_dims),
                 step_embed_dim=config.pose_step_embed_dim,
                 kernel_size=config.kernel_size,
                 n_groups=config.n_groups,
+                mlp_hidden_dim=config.pose_mlp_hidden_dim,
+                mlp_num_blocks=config.pose_mlp_num_blocks,
+                extra_cond_dim=(config.n_obs_steps * state_dim + POSE_DIM) if config.pose_condition_on_state else 0,
                 num_train_timesteps=config.num_train_timesteps,
                 num_inference_steps=config.pose_num_inference_steps,
                 beta_schedule=config.beta_schedule,
                 beta_start=config.beta_start,
                 beta_end=config.beta_end,
-                translation_scale=config.pose_translation_scale,
+                clip_sample_range=config.pose_clip_sample_range,
+                scale_fit_batches=config.pose_scale_fit_batches,
+                history_noise_mm=config.pose_history_noise_mm,
+                history_noise_deg=config.pose_history_noise_deg,
+                history_noise_prob=config.pose_history_noise_prob,
             )
             self.trajectory_encoder = AffordTrajTrajectoryEncoder(
                 in_dim=spec.trajectory_dim,
@@ -263,6 +278,28 @@ class AffordTrajModel(nn.Module):
         frame = batch[OBS_TARGET_POSE][:, -1]
         return frame, pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE])
 
+    def pose_extra_condition(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B, T * S + 7) robot-state history and current object pose, when `pose_condition_on_state`."""
+        if not self.config.pose_condition_on_state:
+            return None
+        return torch.cat([batch[OBS_STATE].flatten(1), batch[OBS_OBJECT_POSE][:, -1]], dim=-1)
+
+    def predict_future_poses(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, H, 7) future object poses T_{t+1..t+H} from the pose model, in the point-cloud frame.
+
+        The initial DDIM noise is fixed (`pose_initial_noise`), so the result is a deterministic function
+        of the observations (the history in `batch`, time dims (B, n_obs_steps, ...)).
+        """
+        frame, history = self.pose_history(batch)
+        shape = (history.shape[0], self.config.affordance_horizon, RESIDUAL_DIM)
+        if self.config.pose_initial_noise == "zero":
+            noise = torch.zeros(shape)
+        else:
+            noise = torch.randn(shape, generator=torch.Generator(device="cpu").manual_seed(self.config.pose_noise_seed))
+        sample = self.pose_model.sample(history, noise=noise, extra_cond=self.pose_extra_condition(batch),
+                                        noisy_history=self.config.pose_tracked_history)
+        return pose_compose(frame.unsqueeze(1), sample)
+
     def future_poses(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, H, 7) future object poses T_{t+1..t+H} in the point-cloud frame.
 
@@ -271,10 +308,7 @@ class AffordTrajModel(nn.Module):
         """
         source = self.config.trajectory_training_source if self.training else "predicted"
         if source == "predicted":
-            frame, history = self.pose_history(batch)
-            gen = torch.Generator(device="cpu").manual_seed(self.config.pose_noise_seed)
-            noise = torch.randn((history.shape[0], self.config.affordance_horizon, 7), generator=gen)
-            return pose_compose(frame.unsqueeze(1), self.pose_model.sample(history, noise=noise))
+            return self.predict_future_poses(batch)
         future = batch[OBS_OBJECT_POSE_TRAJECTORY][:, -1]
         if source == "noised":
             future = perturb_poses(
@@ -339,24 +373,51 @@ class AffordTrajModel(nn.Module):
         target = noise if self.config.prediction_type == "epsilon" else trajectory
         loss = nn.functional.mse_loss(pred, target, reduction="none")
         if self.config.do_mask_loss_for_padding:
-            if "action_is_pad" not in batch:
-                raise ValueError("`do_mask_loss_for_padding` needs 'action_is_pad' in the batch.")
-            loss = loss * (~batch["action_is_pad"]).unsqueeze(-1)
-        action_loss = loss.mean()
+            loss = loss * (~_is_pad(batch, "do_mask_loss_for_padding")).unsqueeze(-1)
+        keep = self.action_sample_mask(batch)
+        if keep is None:
+            action_loss = loss.mean()
+        else:  # the mean over the samples LeRobot's sampler would have given the action model
+            action_loss = (loss.mean(dim=(1, 2)) * keep).sum() / keep.sum().clamp_min(1)
         info = {"action_loss": action_loss.item()}
         if self.pose_model is None:
             return action_loss, info
         frame, history = self.pose_history(batch)
         future = pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE_TRAJECTORY][:, -1])
-        pose_loss = self.pose_model.compute_loss(history, future)
+        pose_loss = self.pose_model.compute_loss(
+            history, future, future_mask=self.future_pose_mask(batch), extra_cond=self.pose_extra_condition(batch),
+            repeats=self.config.pose_loss_repeats,
+        )
         info["pose_loss"] = pose_loss.item()
         return action_loss + self.config.pose_loss_weight * pose_loss, info
 
+    def action_sample_mask(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B,) float, 1 for samples the action loss uses: None when the sampler already dropped the
+        last `action_drop_n_last_frames` start frames of each episode, else those are masked here.
 
-def perturb_poses(poses: Tensor, translation_std: float, rotation_std_deg: float) -> Tensor:
-    """Poses (..., 7) with Gaussian translation noise and a random-axis rotation of Gaussian angle."""
-    t = poses[..., :3] + translation_std * torch.randn_like(poses[..., :3])
-    axis = nn.functional.normalize(torch.randn_like(poses[..., :3]), dim=-1)
-    angle = torch.deg2rad(torch.tensor(rotation_std_deg)) * torch.randn_like(poses[..., :1])
-    dq = torch.cat([torch.cos(angle / 2), axis * torch.sin(angle / 2)], dim=-1)
-    return torch.cat([t, quat_canonical(quat_mul(dq, poses[..., 3:]))], dim=-1)
+        A start frame t is among an episode's last d frames iff frame t + d does not exist, i.e. the
+        action at delta +d (position n_obs_steps - 1 + d of the action window) is padding.
+        """
+        d = self.config.action_drop_n_last_frames
+        if self.config.drop_n_last_frames >= d:
+            return None
+        pad = _is_pad(batch, "the action-loss mask (drop_n_last_frames < action_drop_n_last_frames)")
+        return (~pad[:, self.config.n_obs_steps - 1 + d]).to(batch[ACTION].dtype)
+
+    def future_pose_mask(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B, H) bool, True where the future pose T_{t+k} exists (frame t + k is inside the episode).
+
+        The dataset repeats the last pose past an episode's end; those entries are not real motion
+        and are excluded from the pose loss. Read from `action_is_pad` (delta +k of the action window);
+        None (all valid) for batches without it.
+        """
+        if "action_is_pad" not in batch:
+            return None
+        start = self.config.n_obs_steps
+        return ~batch["action_is_pad"][:, start : start + self.config.affordance_horizon]
+
+
+def _is_pad(batch: dict[str, Tensor], why: str) -> Tensor:
+    if "action_is_pad" not in batch:
+        raise ValueError(f"{why} needs 'action_is_pad' in the batch (LeRobotDataset adds it with delta timestamps).")
+    return batch["action_is_pad"]

@@ -96,6 +96,7 @@ class SyntheticScene:
         centre0, velocity: (3,) box centre at t = 0 and per-step velocity (m).
         yaw0, yaw_rate: yaw at t = 0 and per step (rad).
         ee0: (3,) initial end-effector position.
+        onset: The box rests until this step and moves from then on (0: moves from the start).
     """
 
     centre0: np.ndarray
@@ -104,22 +105,32 @@ class SyntheticScene:
     yaw_rate: float
     ee0: np.ndarray
     camera: SyntheticCamera = field(default_factory=SyntheticCamera)
+    onset: int = 0
 
     @classmethod
-    def sample(cls, rng: np.random.Generator) -> "SyntheticScene":
-        return cls(
+    def sample(cls, rng: np.random.Generator, motion_onset: int | None = None) -> "SyntheticScene":
+        """A random scene; with `motion_onset` the box rests until that step, then slides at 4-6 mm/step."""
+        scene = cls(
             centre0=np.array([rng.uniform(-0.06, 0.06), rng.uniform(-0.06, 0.06), BOX_HALF]),
             velocity=np.array([rng.uniform(-0.002, 0.002), rng.uniform(-0.002, 0.002), 0.0]),
             yaw0=float(rng.uniform(-np.pi, np.pi)),
             yaw_rate=float(rng.uniform(-0.05, 0.05)),
             ee0=np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), 0.25]),
         )
+        if motion_onset is not None:
+            heading = rng.uniform(-np.pi, np.pi)
+            scene.velocity = rng.uniform(0.004, 0.006) * np.array([np.cos(heading), np.sin(heading), 0.0])
+            scene.onset = motion_onset
+        return scene
+
+    def _moving_time(self, t: float) -> float:
+        return max(t - self.onset, 0)
 
     def centre(self, t: float) -> np.ndarray:
-        return self.centre0 + self.velocity * t
+        return self.centre0 + self.velocity * self._moving_time(t)
 
     def yaw(self, t: float) -> float:
-        return self.yaw0 + self.yaw_rate * t
+        return self.yaw0 + self.yaw_rate * self._moving_time(t)
 
     def pose(self, t: float) -> np.ndarray:
         """(7,) box pose [x y z qw qx qy qz] at step t."""
@@ -230,10 +241,11 @@ def synthetic_features(num_points: int, horizon: int, camera: bool = False) -> d
 
 
 def synthetic_episode(
-    rng: np.random.Generator, length: int, num_points: int, horizon: int, camera: bool = False
+    rng: np.random.Generator, length: int, num_points: int, horizon: int, camera: bool = False,
+    motion_onset: int | None = None,
 ) -> list[dict]:
     """Frames (dicts of feature arrays, without "task") of one demonstrated synthetic episode."""
-    scene = SyntheticScene.sample(rng)
+    scene = SyntheticScene.sample(rng, motion_onset)
     ee = scene.ee0.copy()
     frames = []
     for t in range(length):
@@ -265,11 +277,13 @@ def make_synthetic_dataset(
     fps: int = 20,
     seed: int = 0,
     camera: bool = False,
+    motion_onset: int | None = None,
 ):
     """Write a synthetic affordtraj LeRobotDataset to `root` (which must not exist) and return it.
 
     Uses LeRobot's own `create` / `add_frame` / `save_episode` / `finalize`, so stats exist for every
-    float feature. Episode i's scene is `SyntheticScene.sample(np.random.default_rng([seed, i]))`.
+    float feature. Episode i's scene is `SyntheticScene.sample(np.random.default_rng([seed, i]), motion_onset)`;
+    with `motion_onset` the box rests until that step (objects that move only late in an episode).
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -282,7 +296,7 @@ def make_synthetic_dataset(
     )
     for i in range(num_episodes):
         rng = np.random.default_rng([seed, i])
-        for frame in synthetic_episode(rng, episode_length, num_points, horizon, camera):
+        for frame in synthetic_episode(rng, episode_length, num_points, horizon, camera, motion_onset):
             dataset.add_frame({**frame, "task": SYNTHETIC_TASK})
         dataset.save_episode()
     dataset.finalize()

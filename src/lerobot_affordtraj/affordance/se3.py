@@ -119,3 +119,57 @@ def check_pose(pose: Tensor, name: str, tol: float = 1e-3) -> None:
             f"'{name}' has non-unit quaternions (norms {norm.min().item():.4f}..{norm.max().item():.4f}); "
             "poses are [x y z qw qx qy qz] with a unit wxyz quaternion: normalise the tracker output."
         )
+
+
+def quat_to_rotvec(q: Tensor) -> Tensor:
+    """(..., 4) unit quaternions -> (..., 3) rotation vectors (axis * angle, angle in [0, pi])."""
+    q = quat_canonical(q)
+    v = q[..., 1:]
+    n = v.norm(dim=-1, keepdim=True)
+    angle = 2 * torch.atan2(n, q[..., :1])
+    # angle / sin(angle / 2) -> 2 as the angle -> 0 (the series keeps small rotations exact).
+    factor = torch.where(n > 1e-6, angle / n.clamp_min(1e-12), 2 / q[..., :1].clamp_min(1e-12))
+    return v * factor
+
+
+def rotvec_to_quat(r: Tensor) -> Tensor:
+    """(..., 3) rotation vectors -> (..., 4) unit, sign-canonical wxyz quaternions."""
+    angle = r.norm(dim=-1, keepdim=True)
+    half = angle / 2
+    # sin(a / 2) / a -> 1/2 - a^2 / 48 as a -> 0.
+    factor = torch.where(angle > 1e-6, torch.sin(half) / angle.clamp_min(1e-12), 0.5 - angle**2 / 48)
+    return quat_canonical(torch.cat([torch.cos(half), r * factor], dim=-1))
+
+
+def quat_angle_deg(a: Tensor, b: Tensor) -> Tensor:
+    """(...,) angle in degrees of the rotation between unit quaternions a and b (..., 4)."""
+    dot = (a * b).sum(-1).abs().clamp(max=1.0)
+    return torch.rad2deg(2 * torch.acos(dot))
+
+
+def constant_velocity(history: Tensor, horizon: int) -> Tensor:
+    """(B, H, 7) poses continuing the last motion of a (B, >=2, 7) history: t_k = t + k v, q_k = dq^k q.
+
+    Frame-independent: a rigid change of frame applied to the history moves the prediction with it.
+    """
+    last, prev = history[:, -1], history[:, -2]
+    k = torch.arange(1, horizon + 1, dtype=history.dtype, device=history.device)[None, :, None]
+    t = last[:, None, :3] + k * (last - prev)[:, None, :3]
+    step = quat_to_rotvec(quat_mul(last[:, 3:], quat_conjugate(prev[:, 3:])))
+    q = quat_mul(rotvec_to_quat(k * step[:, None]), last[:, None, 3:].expand(-1, horizon, -1))
+    return torch.cat([t, quat_canonical(q)], dim=-1)
+
+
+def perturb_poses(poses: Tensor, translation_std: float, rotation_std_deg: float,
+                  generator: torch.Generator | None = None) -> Tensor:
+    """Poses (..., 7) with per-axis Gaussian translation noise (std `translation_std`, the poses' units) and
+    a rotation of Gaussian angle (std `rotation_std_deg`) about a uniformly random axis, independent per pose."""
+    def randn(*shape):
+        return torch.randn(*shape, generator=generator, dtype=poses.dtype).to(poses.device)
+
+    lead = poses.shape[:-1]
+    t = poses[..., :3] + translation_std * randn(*lead, 3)
+    axis = torch.nn.functional.normalize(randn(*lead, 3), dim=-1)
+    angle = torch.deg2rad(torch.tensor(rotation_std_deg, dtype=poses.dtype)) * randn(*lead, 1)
+    dq = torch.cat([torch.cos(angle / 2), axis * torch.sin(angle / 2)], dim=-1)
+    return torch.cat([t, quat_canonical(quat_mul(dq, poses[..., 3:]))], dim=-1)

@@ -1,108 +1,211 @@
 """Pose-trajectory diffusion: future object poses T_{t+1..t+H} from the tracked pose history.
 
-Poses are 7-vectors [t; q] (wxyz) in the target-object frame (eq:src_in_tgt). The denoiser is the
-same FiLM 1D U-Net as the action model (widths [64, 128, 256], 64-dim step embedding, kernel 5,
-8 groups), diffusing the motion ahead (translation and rotation increments from the last observed
-pose), conditioned on the history and its last increment. Squared-cosine schedule with 100 training steps,
-DDIM with 50 steps at inference; the quaternion part is renormalised and sign-canonicalised after
-every denoising step (q and -q are one rotation; targets are canonicalised the same way), and DDIM
-with eta = 0 makes a sample a deterministic function of the history and the initial noise.
-The predicted clean sample is clipped to +-3 (normalized units) at each DDIM step: without it the
-x0 estimate at the noisiest steps (alpha_bar ~ 0) explodes and an under-trained model samples poses
-metres away (measured with an earlier absolute-pose parameterization: 130-170 mm errors at k = 1..4
-without the clip, 15-33 mm with it, same model).
+Poses are 7-vectors [t; q] (wxyz) in the target-object frame (eq:src_in_tgt). What is diffused is
+each future pose's deviation from constant-velocity extrapolation of the history: 6 numbers per
+step, the translation residual and the rotation residual as a rotation vector, divided by
+scales fitted to the training data, one per future step k and channel (their RMS over the first
+`scale_fit_batches` training batches, kept as buffers in the checkpoint). A zero sample is constant velocity, and the
+diffused variable has unit scale whatever the task's speeds and the point cloud's extent. Rotations
+are rebuilt from rotation vectors, so every sample is a unit quaternion by construction (the
+paper diffuses [t; q] and renormalises q after each step). See docs/pose_model.md.
+
+Denoiser: the paper's FiLM 1D U-Net (`denoiser="unet"`) or a residual MLP over the flattened H x 6
+sequence (`"mlp"`), which costs a fraction of the U-Net per step at H = 4. Condition: the history in
+the target frame, its last increment (velocity) in residual units, and an optional extra vector
+(e.g. the robot-state history). DDIM with eta = 0: a sample is a deterministic function of the
+condition and the initial noise.
 """
 
 import torch
+from lerobot.policies.diffusion.modeling_diffusion import DiffusionSinusoidalPosEmb
 from torch import Tensor, nn
 
-from ..affordance.se3 import quat_canonical, quat_conjugate, quat_mul, quat_normalize
+from ..affordance.se3 import (
+    constant_velocity,
+    perturb_poses,
+    quat_canonical,
+    quat_conjugate,
+    quat_mul,
+    quat_to_rotvec,
+    rotvec_to_quat,
+)
 from .unet import UnetSpec, make_conditional_unet
+
+#: Channels of the diffused variable per future step: translation residual (3) + rotation vector (3).
+RESIDUAL_DIM = 6
+DENOISERS = ("unet", "mlp")
+
+
+class PoseDenoiserMLP(nn.Module):
+    """eps_theta(x_k, k, cond) for short sequences: the flattened (H, D) sample, the step embedding
+    and the condition go through residual blocks (LayerNorm -> Linear -> Mish -> Linear).
+
+    Args:
+        horizon, dim: Shape (H, D) of the denoised sequence.
+        cond_dim: Width of the global condition.
+        hidden_dim: Width of the residual blocks.
+        num_blocks: Number of residual blocks.
+        step_embed_dim: Width of the sinusoidal diffusion-step embedding.
+    """
+
+    def __init__(self, horizon: int, dim: int, cond_dim: int, hidden_dim: int = 256, num_blocks: int = 3,
+                 step_embed_dim: int = 64):
+        super().__init__()
+        self.horizon, self.dim = horizon, dim
+        self.step_embed = nn.Sequential(
+            DiffusionSinusoidalPosEmb(step_embed_dim), nn.Linear(step_embed_dim, 4 * step_embed_dim), nn.Mish(),
+            nn.Linear(4 * step_embed_dim, step_embed_dim),
+        )
+        self.inp = nn.Linear(horizon * dim + cond_dim + step_embed_dim, hidden_dim)
+        self.blocks = nn.ModuleList(
+            nn.Sequential(nn.LayerNorm(hidden_dim), nn.Linear(hidden_dim, hidden_dim), nn.Mish(),
+                          nn.Linear(hidden_dim, hidden_dim))
+            for _ in range(num_blocks)
+        )
+        self.out = nn.Sequential(nn.LayerNorm(hidden_dim), nn.Linear(hidden_dim, horizon * dim))
+
+    def forward(self, x: Tensor, timestep: Tensor, global_cond: Tensor) -> Tensor:
+        """x (B, H, D), timestep (B,), global_cond (B, C) -> (B, H, D)."""
+        h = self.inp(torch.cat([x.flatten(1), global_cond, self.step_embed(timestep)], dim=-1))
+        for block in self.blocks:
+            h = h + block(h)
+        return self.out(h).reshape(-1, self.horizon, self.dim)
 
 
 class PoseTrajectoryDiffusion(nn.Module):
-    """Diffusion model over (H, 7) future pose sequences.
+    """Diffusion model over (H, 7) future pose sequences (module docstring).
 
     Args:
-        history: Number of past poses conditioning the model (paper: 2).
+        history: Number of past poses conditioning the model (paper: 2; at least 2 for the velocity).
         horizon: H, number of predicted future poses (paper: 4).
-        down_dims, step_embed_dim, kernel_size, n_groups: U-Net sizes.
+        denoiser: "unet" (the paper's FiLM U-Net) or "mlp".
+        down_dims, step_embed_dim, kernel_size, n_groups: U-Net sizes (step_embed_dim also for "mlp").
+        mlp_hidden_dim, mlp_num_blocks: MLP sizes.
+        extra_cond_dim: Width of an extra condition vector passed to `compute_loss` / `sample` (0: none).
         num_train_timesteps, num_inference_steps, beta_schedule, beta_start, beta_end: diffusion schedule.
-        translation_scale: Translation mapped to 1 inside the model (in the units of the poses).
-        rotation_scale: sin(half-angle) of a rotation increment mapped to 1 inside the model.
-        The diffused variable is the motion ahead: for each future pose, the translation increment
-        t_k - t_last and the rotation increment q_k * q_last^-1 from the last observed pose, scaled
-        by these two numbers. The condition is the history itself (where the object is in the target
-        frame) and the last increment of the history (its velocity).
-        renormalize_every_step: Renormalise + canonicalise q after each DDIM step (the paper); the
-            final sample is always renormalised.
+        clip_sample_range: The x0 estimate is clipped to +-this at each DDIM step (residuals have unit RMS).
+        scale_fit_batches: Training batches whose residual RMS sets the scales (then frozen).
+        min_scale: Floor of each scale (units of the poses; keeps a channel that never moves finite).
+        history_noise_mm, history_noise_deg, history_noise_prob: In training, each sample's history gets
+            tracker-like noise (per-axis translation std in mm, rotation std in deg; `se3.perturb_poses`)
+            with this probability, so the model learns to predict from noisy tracked poses. Needs
+            `metres_per_unit` (the poses' unit in metres), a buffer the policy sets from the dataset stats.
+            With noise on, the condition carries one more value, 1 for a noised history and 0 for an exact
+            one, so one model serves exact poses (simulation) and tracked ones (`sample(noisy_history=...)`).
     """
 
     def __init__(
         self,
         history: int = 2,
         horizon: int = 4,
+        denoiser: str = "unet",
         down_dims: tuple[int, ...] = (64, 128, 256),
         step_embed_dim: int = 64,
         kernel_size: int = 5,
         n_groups: int = 8,
+        mlp_hidden_dim: int = 256,
+        mlp_num_blocks: int = 3,
+        extra_cond_dim: int = 0,
         num_train_timesteps: int = 100,
         num_inference_steps: int = 50,
         beta_schedule: str = "squaredcos_cap_v2",
         beta_start: float = 1e-4,
         beta_end: float = 0.02,
-        translation_scale: float = 0.1,
-        rotation_scale: float = 0.1,
-        renormalize_every_step: bool = True,
+        clip_sample_range: float = 5.0,
+        scale_fit_batches: int = 20,
+        min_scale: float = 1e-4,
+        history_noise_mm: float = 0.0,
+        history_noise_deg: float = 0.0,
+        history_noise_prob: float = 0.0,
     ):
         super().__init__()
         from diffusers.schedulers.scheduling_ddim import DDIMScheduler
 
-        if horizon % (2 ** (len(down_dims) - 1)) != 0:
-            raise ValueError(f"horizon ({horizon}) must be a multiple of 2 ** (len(down_dims) - 1).")
-        self.history, self.horizon = history, horizon
+        if history < 2:
+            raise ValueError(f"the pose model needs a history of at least 2 poses (its velocity), got {history}.")
+        if denoiser not in DENOISERS:
+            raise ValueError(f"pose denoiser must be one of {DENOISERS}, got {denoiser!r}.")
+        self.history, self.horizon, self.extra_cond_dim = history, horizon, extra_cond_dim
         self.num_inference_steps = num_inference_steps
-        self.renormalize_every_step = renormalize_every_step
-        self.register_buffer("translation_scale", torch.tensor(float(translation_scale)))
-        self.register_buffer("rotation_scale", torch.tensor(float(rotation_scale)))
-        self.unet = make_conditional_unet(
-            UnetSpec(7, tuple(down_dims), kernel_size, n_groups, step_embed_dim), global_cond_dim=(history + 1) * 7
-        )
+        self.scale_fit_batches, self.min_scale = scale_fit_batches, min_scale
+        # Residual scales (H, 6), one per future step and channel (residuals grow with k), and their running
+        # mean of squares; persistent, so a checkpoint keeps them.
+        self.register_buffer("residual_scale", torch.ones(horizon, RESIDUAL_DIM))
+        self.register_buffer("residual_sq_mean", torch.zeros(horizon, RESIDUAL_DIM))
+        self.register_buffer("scale_batches_seen", torch.zeros((), dtype=torch.long))
+        self.history_noise = (history_noise_mm, history_noise_deg, history_noise_prob)
+        self.register_buffer("metres_per_unit", torch.tensor(float("nan")))
+        self.noise_flag = history_noise_prob > 0 and (history_noise_mm > 0 or history_noise_deg > 0)
+        cond_dim = history * 7 + RESIDUAL_DIM + extra_cond_dim + int(self.noise_flag)
+        if denoiser == "unet":
+            if horizon % (2 ** (len(down_dims) - 1)) != 0:
+                raise ValueError(f"horizon ({horizon}) must be a multiple of 2 ** (len(down_dims) - 1).")
+            self.denoiser = make_conditional_unet(
+                UnetSpec(RESIDUAL_DIM, tuple(down_dims), kernel_size, n_groups, step_embed_dim),
+                global_cond_dim=cond_dim,
+            )
+        else:
+            self.denoiser = PoseDenoiserMLP(horizon, RESIDUAL_DIM, cond_dim, mlp_hidden_dim, mlp_num_blocks,
+                                            step_embed_dim)
         self.scheduler = DDIMScheduler(
             num_train_timesteps=num_train_timesteps,
             beta_schedule=beta_schedule,
             beta_start=beta_start,
             beta_end=beta_end,
             clip_sample=True,
-            clip_sample_range=3.0,
+            clip_sample_range=clip_sample_range,
             prediction_type="epsilon",
         )
 
-    def _increments(self, poses: Tensor, last: Tensor) -> Tensor:
-        """(B, K, 7) poses -> scaled increments from `last` (B, 7): [dt / s_t, dq_w, dq_xyz / s_r]."""
-        dt = (poses[..., :3] - last[:, None, :3]) / self.translation_scale
-        dq = quat_canonical(quat_mul(quat_normalize(poses[..., 3:]), quat_conjugate(last[:, None, 3:])))
-        return torch.cat([dt, dq[..., :1], dq[..., 1:] / self.rotation_scale], dim=-1)
+    # Constant-velocity reference and residuals -------------------------------------------------------
 
-    def _from_increments(self, x: Tensor, last: Tensor) -> Tensor:
-        dq = self._unit_increment(x)
-        q = quat_canonical(quat_mul(dq, last[:, None, 3:].expand_as(dq)))
-        return torch.cat([x[..., :3] * self.translation_scale + last[:, None, :3], q], dim=-1)
+    def residuals(self, future: Tensor, reference: Tensor) -> Tensor:
+        """(B, H, 6) unscaled [t - t_ref, rotvec(q q_ref^-1)] of future poses against reference poses."""
+        dq = quat_mul(future[..., 3:], quat_conjugate(reference[..., 3:]))
+        return torch.cat([future[..., :3] - reference[..., :3], quat_to_rotvec(dq)], dim=-1)
 
-    def _unit_increment(self, x: Tensor) -> Tensor:
-        dq = torch.cat([x[..., 3:4], x[..., 4:] * self.rotation_scale], dim=-1)
-        return quat_canonical(dq / dq.norm(dim=-1, keepdim=True).clamp_min(1e-8))
+    def apply_residuals(self, residual: Tensor, reference: Tensor) -> Tensor:
+        """Inverse of `residuals`: (B, H, 7) poses from unscaled (B, H, 6) residuals."""
+        q = quat_mul(rotvec_to_quat(residual[..., 3:]), reference[..., 3:])
+        return torch.cat([reference[..., :3] + residual[..., :3], quat_canonical(q)], dim=-1)
 
-    def _fix_quaternions(self, x: Tensor) -> Tensor:
-        """Renormalise and sign-canonicalise the rotation increment inside a (scaled) sample."""
-        dq = self._unit_increment(x)
-        return torch.cat([x[..., :3], dq[..., :1], dq[..., 1:] / self.rotation_scale], dim=-1)
+    def _fit_scale(self, residual: Tensor, mask: Tensor) -> None:
+        """Running RMS of the residuals over the first `scale_fit_batches` training batches."""
+        if int(self.scale_batches_seen) >= self.scale_fit_batches or not mask.any(0).all():
+            return
+        w = mask.to(residual.dtype)[..., None]
+        sq = (residual.detach().pow(2) * w).sum(0) / w.sum(0)
+        n = self.scale_batches_seen.to(sq.dtype)
+        self.residual_sq_mean.copy_((self.residual_sq_mean * n + sq) / (n + 1))
+        self.scale_batches_seen += 1
+        self.residual_scale.copy_(self.residual_sq_mean.sqrt().clamp_min(self.min_scale))
 
-    def _condition(self, history: Tensor) -> Tensor:
-        last = history[:, -1]
-        absolute = torch.cat([history[..., :3] / self.translation_scale, quat_canonical(history[..., 3:])], dim=-1)
-        velocity = self._increments(history[:, -1:], history[:, -2])  # last step's increment
-        return torch.cat([absolute.flatten(1), velocity.flatten(1)], dim=-1), last
+    def _noisy_history(self, history: Tensor) -> tuple[Tensor, Tensor]:
+        """(history with noise on a random `history_noise_prob` of the samples, (B,) bool noised)."""
+        mm, deg, prob = self.history_noise
+        if not self.noise_flag:
+            return history, torch.zeros(history.shape[0], dtype=torch.bool, device=history.device)
+        if not torch.isfinite(self.metres_per_unit):
+            raise ValueError("pose history noise is set but the pose model does not know the poses' unit "
+                             "(metres_per_unit); build the policy with the dataset stats (make_policy does).")
+        noisy = perturb_poses(history, mm / 1000.0 / float(self.metres_per_unit), deg)
+        pick = torch.rand(history.shape[0], device=history.device) < prob
+        return torch.where(pick[:, None, None], noisy, history), pick
+
+    # Conditioning ----------------------------------------------------------------------------------------
+
+    def _condition(self, history: Tensor, extra_cond: Tensor | None, noisy: Tensor) -> Tensor:
+        velocity = self.residuals(history[:, -1:], history[:, -2:-1])[:, 0] / self.residual_scale[0]
+        parts = [history[..., :3].flatten(1), quat_canonical(history[..., 3:]).flatten(1), velocity]
+        if self.noise_flag:
+            parts.append(noisy.to(history.dtype)[:, None])
+        if self.extra_cond_dim:
+            if extra_cond is None or extra_cond.shape != (history.shape[0], self.extra_cond_dim):
+                got = None if extra_cond is None else tuple(extra_cond.shape)
+                raise ValueError(f"the pose model needs an extra condition of shape (B, {self.extra_cond_dim}), "
+                                 f"got {got}.")
+            parts.append(extra_cond)
+        return torch.cat(parts, dim=-1)
 
     def _check_history(self, history: Tensor) -> None:
         if history.ndim != 3 or history.shape[1:] != (self.history, 7):
@@ -116,28 +219,63 @@ class PoseTrajectoryDiffusion(nn.Module):
                 "poses must be [x y z qw qx qy qz] with unit quaternions."
             )
 
-    def compute_loss(self, history: Tensor, future: Tensor) -> Tensor:
-        """eq:traj_loss, MSE between the injected and the predicted noise. history (B, h, 7), future (B, H, 7)."""
+    # Training and sampling -----------------------------------------------------------------------------
+
+    def compute_loss(self, history: Tensor, future: Tensor, future_mask: Tensor | None = None,
+                     extra_cond: Tensor | None = None, repeats: int = 1) -> Tensor:
+        """eq:traj_loss: MSE between injected and predicted noise over the valid future steps.
+
+        Args:
+            history: (B, h, 7) past poses, target frame.
+            future: (B, H, 7) ground-truth future poses.
+            future_mask: (B, H) bool, True where the future pose exists (False past the episode's end:
+                those entries are excluded from the loss and from the scale fit). None: all valid.
+            extra_cond: (B, extra_cond_dim) when the model was built with one.
+            repeats: Draws of diffusion step, noise (and history noise) per sample: more signal per batch
+                for a model whose inputs are tiny.
+        """
         self._check_history(history)
-        cond, last = self._condition(history)
-        x0 = self._increments(future, last)
+        if repeats > 1:
+            history, future = history.repeat_interleave(repeats, 0), future.repeat_interleave(repeats, 0)
+            future_mask = None if future_mask is None else future_mask.repeat_interleave(repeats, 0)
+            extra_cond = None if extra_cond is None else extra_cond.repeat_interleave(repeats, 0)
+        if self.training:
+            history, noisy = self._noisy_history(history)
+        else:
+            noisy = torch.zeros(history.shape[0], dtype=torch.bool, device=history.device)
+        mask = torch.ones(future.shape[:2], dtype=torch.bool, device=future.device) if future_mask is None \
+            else future_mask.to(torch.bool)
+        raw = self.residuals(future, constant_velocity(history, self.horizon))
+        if self.training:
+            self._fit_scale(raw, mask)
+        x0 = raw / self.residual_scale
+        cond = self._condition(history, extra_cond, noisy)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (x0.shape[0],), device=x0.device)
-        pred = self.unet(self.scheduler.add_noise(x0, noise, t), t, global_cond=cond)
-        return nn.functional.mse_loss(pred, noise)
+        pred = self.denoiser(self.scheduler.add_noise(x0, noise, t), t, global_cond=cond)
+        err = (pred - noise).pow(2).mean(-1)
+        weight = mask.to(err.dtype)
+        return (err * weight).sum() / weight.sum().clamp_min(1.0)
 
     @torch.no_grad()
-    def sample(self, history: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None) -> Tensor:
-        """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM."""
+    def sample(self, history: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None,
+               extra_cond: Tensor | None = None, noisy_history: bool = False) -> Tensor:
+        """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM.
+
+        Args:
+            noise: (B, H, 6) initial noise (or (B, H, >=6): the first 6 channels are used).
+            noisy_history: The history comes from a pose tracker (noise like the training augmentation's)
+                rather than exact poses; used only by models trained with history noise.
+        """
         self._check_history(history)
-        cond, last = self._condition(history)
-        shape = (history.shape[0], self.horizon, 7)
-        x = noise if noise is not None else torch.randn(shape, generator=generator, dtype=cond.dtype)
+        flag = torch.full((history.shape[0],), noisy_history, dtype=torch.bool, device=history.device)
+        cond = self._condition(history, extra_cond, flag)
+        shape = (history.shape[0], self.horizon, RESIDUAL_DIM)
+        x = noise[..., :RESIDUAL_DIM] if noise is not None else torch.randn(shape, generator=generator,
+                                                                            dtype=cond.dtype)
         x = x.to(device=cond.device, dtype=cond.dtype)
         self.scheduler.set_timesteps(self.num_inference_steps)
         for t in self.scheduler.timesteps:
             ts = torch.full((shape[0],), int(t), dtype=torch.long, device=cond.device)
-            x = self.scheduler.step(self.unet(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
-            if self.renormalize_every_step:
-                x = self._fix_quaternions(x)
-        return self._from_increments(x, last)
+            x = self.scheduler.step(self.denoiser(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
+        return self.apply_residuals(x * self.residual_scale, constant_velocity(history, self.horizon))
