@@ -51,7 +51,10 @@ def episodes(root: Path) -> int:
 
 def test_record_enrich_train_rollout(tmp_path):
     short = Path(__import__("tempfile").mkdtemp(dir="/tmp", prefix="a1"))  # unix socket paths must be short
-    bag, calib = write_scene_recording(tmp_path, num_frames=60)
+    # Playback is frame-stepped and never repeats: each camera read takes the next frameset, so a fast machine
+    # reads more of them. The rollout alone reads up to 2 episodes x 4 s x 10 fps = 80 (plus the return to the
+    # start pose); 200 leaves a margin whatever the machine's speed.
+    bag, calib = write_scene_recording(tmp_path, num_frames=200)
     names = [f"joint_{i}.pos" for i in range(1, 7)] + ["gripper.pos"]
     rows = [[0.0, 0.5 + 0.01 * k, -0.5, 0.0, 0.3, 0.0, 1.0 if k >= 4 else 0.0] for k in range(30)]
     (tmp_path / "teleop.json").write_text(json.dumps({"names": names, "actions": rows}))
