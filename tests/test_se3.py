@@ -11,6 +11,7 @@ from lerobot_affordtraj.affordance.se3 import (
     pose_to_matrix,
     propagate,
     quat_canonical,
+    quat_mul,
     quat_normalize,
 )
 
@@ -58,3 +59,42 @@ def test_bad_quaternion_raises():
         quat_normalize(torch.zeros(2, 4))
     with pytest.raises(ValueError, match="zero norm or NaN"):
         quat_normalize(torch.tensor([[float("nan"), 0, 0, 1.0]]))
+
+
+def test_rotation_vectors_round_trip_and_small_angles():
+    from lerobot_affordtraj.affordance.se3 import quat_angle_deg, quat_to_rotvec, rotvec_to_quat
+
+    q = random_poses(50, seed=6)[:, 3:]
+    torch.testing.assert_close(rotvec_to_quat(quat_to_rotvec(q)), quat_canonical(q), atol=1e-9, rtol=0)
+    tiny = torch.tensor([[1e-9, -2e-9, 3e-9]], dtype=torch.float64)
+    torch.testing.assert_close(quat_to_rotvec(rotvec_to_quat(tiny)), tiny, atol=1e-15, rtol=1e-6)
+    r = torch.tensor([[0.0, 0.0, 0.5]], dtype=torch.float64)  # 0.5 rad about z
+    assert quat_angle_deg(rotvec_to_quat(r), torch.tensor([[1.0, 0, 0, 0]], dtype=torch.float64)).item() == \
+        pytest.approx(torch.rad2deg(torch.tensor(0.5)).item())
+
+
+def test_constant_velocity_repeats_the_last_motion():
+    from lerobot_affordtraj.affordance.se3 import constant_velocity, rotvec_to_quat
+
+    step = torch.cat([torch.tensor([0.01, -0.02, 0.0]), rotvec_to_quat(torch.tensor([0.0, 0.1, 0.0]))]).double()
+    p0 = random_poses(1, seed=7)[0]
+    # A world-frame motion: translation adds the step, rotation is left-multiplied by it.
+    poses = [p0]
+    for _ in range(5):
+        last = poses[-1]
+        q = quat_canonical(quat_mul(step[3:], last[3:]))
+        poses.append(torch.cat([last[:3] + step[:3], q]))
+    poses = torch.stack(poses)[None]
+    pred = constant_velocity(poses[:, :2], 4)
+    torch.testing.assert_close(pred, poses[:, 2:6], atol=1e-6, rtol=0)
+
+
+def test_perturbed_poses_have_the_requested_spread():
+    from lerobot_affordtraj.affordance.se3 import perturb_poses, quat_angle_deg
+
+    poses = random_poses(20000, seed=8)
+    noisy = perturb_poses(poses, 0.002, 1.0, torch.Generator().manual_seed(0))
+    assert (noisy[:, :3] - poses[:, :3]).std().item() == pytest.approx(0.002, rel=0.03)
+    angle = quat_angle_deg(noisy[:, 3:], poses[:, 3:])
+    assert angle.pow(2).mean().sqrt().item() == pytest.approx(1.0, rel=0.05)  # |N(0, 1 deg)|
+    torch.testing.assert_close(noisy[:, 3:].norm(dim=-1), torch.ones(20000, dtype=torch.float64))

@@ -355,6 +355,8 @@ class AffordTrajConfig(PreTrainedConfig):
                     f"`affordance_horizon` ({self.affordance_horizon}) must be a multiple of "
                     f"2 ** (len(pose_down_dims) - 1) = {2 ** (len(self.pose_down_dims) - 1)}."
                 )
+        if self.pose_loss_repeats < 1 or self.pose_scale_fit_batches < 1:
+            raise ValueError("`pose_loss_repeats` and `pose_scale_fit_batches` must be >= 1.")
         if self.pose_initial_noise not in ("zero", "seeded"):
             raise ValueError(f"`pose_initial_noise` must be 'zero' or 'seeded', got {self.pose_initial_noise!r}.")
         if not 0 <= self.pose_history_noise_prob <= 1 or self.pose_history_noise_mm < 0 or self.pose_history_noise_deg < 0:

@@ -17,6 +17,7 @@ Intervals: 95 % percentile bootstrap over episodes (frames of one episode are co
 mean error of each predictor and for the paired difference model - trivial predictor.
 """
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -204,7 +205,8 @@ def per_step_curves(errors: list[EpisodeErrors], horizon: int, metric: str = "tr
         stack = np.full((len(errors), t_max, horizon), np.nan)
         for i, e in enumerate(errors):
             stack[i, : len(e.valid)] = getattr(e, metric)[p]
-        with np.errstate(all="ignore"):
+        with warnings.catch_warnings():  # steps no episode reaches are NaN, by design
+            warnings.simplefilter("ignore", RuntimeWarning)
             out[p] = np.nanmean(stack, axis=0)
     return out
 

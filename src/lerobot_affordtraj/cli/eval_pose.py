@@ -18,7 +18,6 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import draccus
-import numpy as np
 import torch
 from tqdm import tqdm
 
