@@ -5,10 +5,10 @@
 Stages: the real `affordtraj_anchor` step at an episode start (perception: retrieval + SIFT transfer on
 the synthetic 192x192 RGB-D view) and on the frames after it; retrieval (once per episode: colour/shape embedding of a 128x128 crop + nearest neighbour in a
 60-entry memory), contact transfer (SIFT + RANSAC between two crops, back-projection), pose DDIM
-(50 steps), propagation, and the action DDIM (10 steps) with the trajectory encoder, for the small and
-paper presets at batch 1. The per-chunk path is pose DDIM + propagation + action DDIM. The small
-preset is also timed with 10 pose DDIM steps (`--policy.pose_num_inference_steps=10`) and with one
-torch thread, side by side, to show what the per-chunk latency is made of.
+(the default MLP denoiser, 10 steps), propagation, and the action DDIM (10 steps) with the trajectory
+encoder, for the small and paper presets at batch 1. The per-chunk path is pose DDIM + propagation +
+action DDIM. The small preset is also timed with the paper's pose sampler (U-Net, 50 DDIM steps) and
+with one torch thread, side by side, to show what the per-chunk latency is made of.
 """
 
 import argparse
@@ -88,21 +88,20 @@ def main():
     print(f"retrieval (crop + colour/shape embedding + NN in 60 entries): {median_ms(retrieval, args.repeats):7.2f} ms")
     print(f"retrieval + SIFT/RANSAC transfer + back-projection:          {median_ms(transfer, args.repeats):7.2f} ms")
 
-    variants = [("small", {}), ("small", {"pose_num_inference_steps": 10}), ("paper", {})]
+    variants = [("small", {}), ("small", {"pose_denoiser": "unet", "pose_num_inference_steps": 50}), ("paper", {})]
     for preset, overrides in variants:
         policy = affordtraj_policy(preset, "full", **overrides).eval()
         model = policy.model
         obs = obs_step("affordtraj", "cpu")
         hist = {k: v[:, None].repeat(1, 2, *([1] * (v.ndim - 1))) for k, v in obs.items()}
-        frame, history = model.pose_history(hist)
         future = model.future_poses(hist)
         c_obj = pose_apply(pose_inverse(hist["observation.object_pose"][:, -1]), hist["observation.contact_point"][:, -1])
         with torch.no_grad():
-            pose_ms = median_ms(lambda: model.pose_model.sample(history), args.repeats)
+            pose_ms = median_ms(lambda: model.predict_future_poses(hist), args.repeats)
             prop_ms = median_ms(lambda: propagate(future, c_obj), args.repeats)
             act_ms = median_ms(lambda: model.conditional_sample(model.encode_observations(hist)), args.repeats)
         print(f"\n== per 8-action chunk, preset {preset} {overrides or ''} (batch 1) ==")
-        print(f"pose DDIM ({model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms")
+        print(f"pose DDIM ({policy.config.pose_denoiser}, {model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms")
         print(f"propagation:                {prop_ms:8.3f} ms")
         print(f"action DDIM (10 steps, incl. encoders and the pose DDIM inside encode): {act_ms:8.2f} ms")
         print(f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms (the action timing already contains the pose DDIM)")
