@@ -47,7 +47,10 @@ def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cp
         OBS_OBJECT_POSE_TRAJECTORY: PolicyFeature(FeatureType.STATE, (H, 7)),
     }
     cfg.output_features = {ACTION: PolicyFeature(FeatureType.ACTION, (ACTION_DIM,))}
-    return AffordTrajPolicy(cfg).to(device)
+    policy = AffordTrajPolicy(cfg)
+    if policy.model.pose_model is not None:  # no dataset stats here: say the normalized unit is 0.5 m
+        policy.model.pose_model.metres_per_unit.fill_(0.5)
+    return policy.to(device)
 
 
 def diffusion_policy(down_dims, step_embed: int, device: str = "cpu") -> DiffusionPolicy:
