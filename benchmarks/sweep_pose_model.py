@@ -60,11 +60,11 @@ def main():
     train = LeRobotDataset("local/train", root=args.train)
     stats = train.meta.stats
     geometry = AffordTrajGeometryNormalizerStep.from_stats({}, stats)
-    centre, scale = geometry.xyz_centre_and_scale()
+    scale = geometry.xyz_centre_and_scale()[1]
     smin, smax = (torch.as_tensor(stats[OBS_STATE][k]).float() for k in ("min", "max"))
 
     def norm_pose(p):
-        return torch.cat([(p[..., :3] - centre) / scale, p[..., 3:]], -1)
+        return torch.cat([geometry.normalize_points(p[..., :3]), p[..., 3:]], -1)
 
     def inputs(h, tg, s):
         frame = norm_pose(tg[:, -1])
@@ -106,7 +106,7 @@ def main():
             torch.randn(shape, generator=torch.Generator().manual_seed(0))
         out = pose_compose(frame[:, None], model.sample(history, noise=noise, extra_cond=extra,
                                                         noisy_history=tracked[0]))
-        return torch.cat([out[..., :3] * scale + centre, out[..., 3:]], -1).double()
+        return torch.cat([geometry.unnormalize_points(out[..., :3]), out[..., 3:]], -1).double()
 
     heldout = read_episodes(LeRobotDataset("local/heldout", root=args.heldout))
     for mm, deg in ((0.0, 0.0), (2.0, 1.0)):

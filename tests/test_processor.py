@@ -63,7 +63,7 @@ def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
     metric = tau(obs)
     torch.testing.assert_close(metric, obs[OBS_AFFORDANCE_TRAJECTORY], atol=1e-5, rtol=0)  # dataset is consistent
     step = pre.steps[-1]
-    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}), step._points(metric),
+    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}), step.normalize_points(metric),
                                atol=1e-5, rtol=0)
 
 

@@ -209,9 +209,3 @@ def per_step_curves(errors: list[EpisodeErrors], horizon: int, metric: str = "tr
             warnings.simplefilter("ignore", RuntimeWarning)
             out[p] = np.nanmean(stack, axis=0)
     return out
-
-
-def unnormalize_translation(poses: Tensor, centre: Tensor, scale: Tensor) -> Tensor:
-    """Normalized poses (..., 7) -> metres (the inverse of the geometry step's similarity on xyz)."""
-    return torch.cat([poses[..., :3] * scale + centre, poses[..., 3:]], dim=-1)
-

@@ -90,9 +90,15 @@ class AffordTrajGeometryNormalizerStep(ObservationProcessorStep):
         lo, hi = self.cloud_min[:3], self.cloud_max[:3]
         return (lo + hi) / 2, ((hi - lo).max() / 2).clamp_min(self.eps)
 
-    def _points(self, x: Tensor) -> Tensor:
+    def normalize_points(self, x: Tensor) -> Tensor:
+        """(..., 3) points in metres -> normalized coordinates."""
         centre, scale = self.xyz_centre_and_scale()
         return (x - centre.to(device=x.device, dtype=x.dtype)) / scale.to(device=x.device, dtype=x.dtype)
+
+    def unnormalize_points(self, x: Tensor) -> Tensor:
+        """(..., 3) normalized points -> metres (the inverse of `normalize_points`)."""
+        centre, scale = self.xyz_centre_and_scale()
+        return x * scale.to(device=x.device, dtype=x.dtype) + centre.to(device=x.device, dtype=x.dtype)
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
         present = [k for k in self.feature_shapes if k in observation]
@@ -110,9 +116,9 @@ class AffordTrajGeometryNormalizerStep(ObservationProcessorStep):
             if x.ndim == len(self.feature_shapes[key]):
                 x = x.unsqueeze(0)
             if key == OBS_POINTCLOUD:
-                x = torch.cat([self._points(x[..., :3]), self._scale(x[..., 3:], self.cloud_min[3:], self.cloud_max[3:])], -1)
+                x = torch.cat([self.normalize_points(x[..., :3]), self._scale(x[..., 3:], self.cloud_min[3:], self.cloud_max[3:])], -1)
             else:  # points, or poses whose translation is normalized like a point
-                x = torch.cat([self._points(x[..., :3]), x[..., 3:]], dim=-1)
+                x = torch.cat([self.normalize_points(x[..., :3]), x[..., 3:]], dim=-1)
             out[key] = x
         return out
 

@@ -23,7 +23,7 @@ from tqdm import tqdm
 
 from ..constants import OBS_OBJECT_POSE, OBS_STATE, OBS_TARGET_POSE
 from ..pose_eval import FRAME_SETS, PREDICTORS, TRIVIAL, beats_trivial, episode_errors, per_step_curves, \
-    perturb_history, read_episodes, summarize, unnormalize_translation
+    perturb_history, read_episodes, summarize
 
 logger = logging.getLogger(__name__)
 
@@ -98,8 +98,6 @@ class PosePredictor:
         self.geometry = next(s for s in pre.steps if isinstance(s, AffordTrajGeometryNormalizerStep))
         self.normalizer = next(s for s in pre.steps if isinstance(s, NormalizerProcessorStep))
         self.horizon, self.device = config.affordance_horizon, device
-        centre, scale = self.geometry.xyz_centre_and_scale()
-        self.centre, self.scale = centre.double(), scale.double()
 
     @torch.no_grad()
     def __call__(self, history: torch.Tensor, target: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
@@ -110,7 +108,7 @@ class PosePredictor:
         obs = self.geometry.observation(obs)
         batch = {k: v.to(self.device) for k, v in obs.items()}
         poses = self.policy.model.predict_future_poses(batch).cpu().double()
-        return unnormalize_translation(poses, self.centre, self.scale)
+        return torch.cat([self.geometry.unnormalize_points(poses[..., :3]), poses[..., 3:]], dim=-1)
 
 
 def _fmt(cell: dict) -> str:
