@@ -191,3 +191,21 @@ def test_step_state_round_trips_through_safetensors(memory_file, tmp_path):
     for key, value in step.state_dict().items():
         assert torch.equal(value, loaded.state_dict()[key])
     assert loaded.memory.tasks == [SYNTHETIC_TASK]
+
+
+def test_rgbd_view_reads_lerobot_millimetre_depth_as_metres():
+    """LeRobot's stored depth ((1, H, W) mm from a dataset, (H, W, 1) from a robot) gives the same view as
+    the processors' metric depth; memory datasets written before the change (metres) still read."""
+    from lerobot_affordtraj.affordance.anchor import rgbd_view
+    from lerobot_affordtraj.constants import CameraKeys
+
+    _, obs = scene_observation(2)
+    obs = {k: v[0] if torch.is_tensor(v) and v.ndim > 0 else v for k, v in obs.items()}
+    keys = CameraKeys("top")
+    metres = rgbd_view(obs, "top", 0, [SEG_BOX])
+    depth_m = torch.as_tensor(obs.pop(keys.depth)).reshape(metres.depth.shape)
+    for mm in ((depth_m * 1000).round()[None], (depth_m * 1000).round()[..., None]):
+        view = rgbd_view({**obs, keys.image_depth: mm}, "top", 0, [SEG_BOX])
+        np.testing.assert_allclose(view.depth, metres.depth, atol=5e-4)
+    with pytest.raises(ValueError, match="observation.images.top_depth.*millimetres"):
+        rgbd_view(obs, "top", 0, [SEG_BOX])

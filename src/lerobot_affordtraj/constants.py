@@ -56,7 +56,10 @@ class CameraKeys:
 
     Attributes:
         image: (3, H, W) float in [0, 1] (LeRobot's image layout after `preprocess_observation`).
-        depth: (H, W) or (H, W, 1) metric depth in metres; 0 = no return.
+        depth: (H, W) or (H, W, 1) metric depth in metres; 0 = no return. The processors' working key.
+        image_depth: depth as LeRobot records and stores it (a robot's `<cam>_depth`, a dataset's depth-map
+            feature, `info.is_depth_map`): (H, W, 1) uint16 millimetres in, (1, H, W) float millimetres out
+            of a LeRobotDataset. Converted to `depth` (metres) where it enters a processor.
         segmentation: (H, W) integer actor/instance ids (simulation, or a segmentation model).
         mask: (H, W) target-object mask (bool or {0, 1}); used instead of `segmentation` when present.
         intrinsics: (3, 3) pinhole K.
@@ -67,6 +70,7 @@ class CameraKeys:
         self.name = name
         self.image = f"observation.images.{name}"
         self.depth = f"observation.{name}_depth"
+        self.image_depth = f"observation.images.{name}_depth"
         self.segmentation = f"observation.{name}_segmentation"
         self.mask = f"observation.{name}_mask"
         self.intrinsics = f"observation.{name}_intrinsics"

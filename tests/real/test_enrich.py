@@ -72,6 +72,10 @@ def test_enriched_dataset_labels_match_the_scene(enriched):
     memory = LeRobotDataset("local/recorded_affordtraj_memory", root=tmp / "aff_memory")
     keys = CameraKeys(CAMERA)
     assert memory.meta.total_episodes == 2 and memory[0][keys.segmentation].max() == 1
+    # depth kept as LeRobot stores depth (mm depth map), the recorded first frame's depth to the millimetre
+    assert memory.meta.features[keys.image_depth]["info"]["depth_unit"] == "mm"
+    recorded = LeRobotDataset("local/recorded", root=tmp / "rec")
+    np.testing.assert_allclose(memory[0][keys.image_depth].numpy(), recorded[0][keys.image_depth].numpy(), atol=1.0)
 
 
 def test_rollout_step_reproduces_the_enrichment(enriched):

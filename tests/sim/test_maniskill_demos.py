@@ -55,7 +55,8 @@ def test_contact_label_is_one_object_fixed_point(pushcube):
     items = [ds[i] for i in range(int(ep["dataset_from_index"]), int(ep["dataset_to_index"]))]
     local = torch.stack([pose_apply(pose_inverse(it[OBS_OBJECT_POSE]), it[OBS_CONTACT_POINT]) for it in items])
     assert (local - local[0]).abs().max() < 1e-4
-    assert local[0].abs().max() < 0.05  # on (or at) the 4 cm cube
+    # On the 4 cm cube's surface (one coordinate at the half-size), the face the TCP pushes (-x).
+    assert abs(local[0].abs().max().item() - 0.02) < 1e-4 and local[0][0] < -0.0199, local[0]
     # The future-pose label is the next frames' pose.
     torch.testing.assert_close(items[3][OBS_OBJECT_POSE_TRAJECTORY][0], items[4][OBS_OBJECT_POSE])
 
@@ -86,6 +87,18 @@ def test_memory_dataset_builds_a_memory(pushcube):
     data = LeRobotDataset("local/pushcube_memory", root=f"{root}_memory")
     memory = build_memory_from_dataset(data, meta["camera"], [meta["source_segmentation_id"]], ColorShapeEncoder())
     assert len(memory) == 2 and memory.crop.shape[1:] == (128, 128, 3)
+    # Depth as LeRobot stores it: a depth-map feature in millimetres, equal to the env's metric depth.
+    from lerobot_affordtraj.constants import CameraKeys
+    from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
+
+    keys = CameraKeys(meta["camera"])
+    feature = data.meta.features[keys.image_depth]
+    assert feature["info"]["is_depth_map"] and feature["info"]["depth_unit"] == "mm" and keys.depth not in data.meta.features
+    env = ManiSkillEnv("PushCube-v1", perception=True)
+    frame, _ = env.reset(seed=0)
+    env.close()
+    stored = data[0][keys.image_depth].reshape(frame[f"{meta['camera']}_depth"].shape).numpy()
+    np.testing.assert_allclose(stored / 1000.0, frame[f"{meta['camera']}_depth"], atol=6e-4)
 
 
 def test_refuses_to_overwrite_and_unknown_tasks(pushcube):

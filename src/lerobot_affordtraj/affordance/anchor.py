@@ -204,14 +204,23 @@ def rgbd_view(
             f"the anchor estimate needs the target object's mask: '{keys.mask}', or '{keys.segmentation}' with "
             "the target's segmentation ids (--policy.anchor_target_segmentation_ids)."
         )
-    depth = obs.get(keys.depth)
+    # Metres (the processors' key, and memory datasets written before depth followed LeRobot's convention),
+    # else LeRobot's stored depth in millimetres ((1, H, W) from a dataset, (H, W, 1) from a robot).
+    depth, scale = obs.get(keys.depth), 1.0
+    if depth is None and keys.image_depth in obs:
+        depth, scale = obs[keys.image_depth], 1e-3
     if depth is not None:
         depth = torch.as_tensor(depth)
-        if depth.shape[-1] == 1 and depth.ndim >= 3:
+        if depth.ndim >= 3 and depth.shape[-1] == 1:
             depth = depth[..., 0]
-        depth = batched(depth, 2)[index].cpu().float().numpy()
+        elif depth.ndim >= 3 and depth.shape[-3] == 1 and depth.shape[-2:] == rgb.shape[:2]:
+            depth = depth[..., 0, :, :]
+        depth = batched(depth, 2)[index].cpu().float().numpy() * scale
     elif need_depth:
-        raise ValueError(f"contact transfer needs '{keys.depth}' (metric depth in metres, aligned to the colour image).")
+        raise ValueError(
+            f"contact transfer needs '{keys.depth}' (metres) or '{keys.image_depth}' (LeRobot's depth, millimetres), "
+            "aligned to the colour image."
+        )
     k = get(keys.intrinsics, 2, required=intrinsics is None)
     t = get(keys.cam_to_world, 2, required=cam_to_world is None)
     k = np.asarray(intrinsics if k is None else k.numpy(), np.float64)

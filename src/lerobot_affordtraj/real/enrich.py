@@ -1,7 +1,7 @@
 """A dataset recorded on a real arm (`lerobot-record`) → the affordtraj dataset + its memory dataset.
 
 Input: a LeRobotDataset with, for the RGB-D camera `<cam>`, `observation.images.<cam>` (colour) and
-`observation.images.<cam>_depth` (aligned depth, stored by LeRobot as a 12-bit lossless depth video and
+`observation.images.<cam>_depth` (aligned depth, stored by LeRobot as a 12-bit quantized depth video and
 read back in millimetres), `observation.state` with our followers' `.pos` features (joints, `gripper.pos`,
 `tcp_x.pos` … `tcp_qz.pos`), `action`, and the cameras' calibration in `meta/affordtraj_cameras.json`
 (`cameras.records`). The source dataset is only read, never modified.
@@ -10,7 +10,7 @@ Output (`<out>`): per frame `observation.pointcloud` (N, 6), `observation.state`
 `.pos`/`.vel` entries: exactly what `lerobot-rollout` hands the policy), `observation.object_pose`,
 `observation.target_pose`, `observation.object_center`, `observation.contact_point`, the future-pose and
 affordance-trajectory labels, `action` (unchanged); fps as recorded; stats for every float feature.
-`<out>_memory`: the first frame of each episode with the camera image, metric depth, the object mask (as
+`<out>_memory`: the first frame of each episode with the camera image, depth (LeRobot's convention, mm), the object mask (as
 segmentation id 1), intrinsics and extrinsics, the contact label and the pose: the input of
 `affordtraj-build-memory --target_segmentation_ids='[1]'`. `<out>/meta/affordtraj_enrich.json`: the
 perception settings and camera calibration (what `--policy.rgbd_perception_path` reads, so that the
@@ -45,7 +45,7 @@ from ..constants import (
     OBS_TARGET_POSE,
     CameraKeys,
 )
-from ..dataset_features import affordtraj_features, memory_features
+from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
 from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
 
 logger = logging.getLogger(__name__)
@@ -162,7 +162,7 @@ def enrich_dataset(
             raise FileExistsError(f"{path} exists; affordtraj-enrich never writes into an existing directory.")
     src = LeRobotDataset(repo_id, root=root)
     keys = CameraKeys(settings.camera)
-    depth_key = f"{keys.image}_depth"
+    depth_key = keys.image_depth
     for key in (keys.image, depth_key, OBS_STATE, ACTION):
         if key not in src.meta.features:
             raise ValueError(
@@ -253,7 +253,7 @@ def enrich_dataset(
         memory.add_frame(
             {
                 keys.image: first["rgb"],
-                keys.depth: first["depth"],
+                keys.image_depth: depth_to_millimetres(first["depth"]),
                 keys.segmentation: np.where(first["mask"], OBJECT_ID, 0).astype(np.float32),
                 keys.intrinsics: camera.intrinsics.astype(np.float32),
                 keys.cam_to_world: camera.cam_to_base.astype(np.float32),

@@ -98,7 +98,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
         if obs is None or OBS_POINTCLOUD in obs:
             return transition
         keys = self._keys
-        depth_key = f"{keys.image}_depth"
+        depth_key = keys.image_depth
         for key in (keys.image, depth_key):
             if key not in obs:
                 raise ValueError(

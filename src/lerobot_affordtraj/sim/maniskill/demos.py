@@ -17,15 +17,19 @@ Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_name
 poses / contact points; the last pose repeats past the episode end), `action`. fps = 20 (ManiSkill's
 control frequency).
 
-Contact label (per task, `CONTACT_EVENTS`): the point where the demonstrator first touches the object —
-"grasp" tasks (PickCube, StackCube, PegInsertionSide, PlugCharger): the TCP position at the first step the
-gripper closes; "push" tasks (PushCube): the TCP position at the first step the object has moved 2 mm;
-"poke" (PokeCube): the peg head (the tool's tip) at the first step the cube has moved 2 mm. It is carried
-into the object frame at that step and then with the object through the whole episode, so every frame's
-label is the same object-fixed point.
+Contact label (per task, `CONTACT_EVENTS`, `contact_step`, `tool_point`): the point of the object's surface
+where the demonstrator first touches it. At the contact step — "grasp" tasks (PickCube, StackCube,
+PegInsertionSide, PlugCharger): the first step the gripper closes; "push" (PushCube) and "poke" (PokeCube):
+the first step the object has moved 2 mm — the touching point is taken (grasp: the left finger's pad, i.e.
+the TCP moved along the fingers' closing axis by the left finger's opening; push: the TCP; poke: the peg
+head, the tool's tip) and replaced by the nearest point of the object's collision mesh (in the object
+frame, `affordance.labels.nearest_surface_point`). That surface point is carried with the object through
+the whole episode, so every frame's label is the same object-fixed point on the object's surface (a grasp
+label is the face the left pad closes on, not the cube's centre).
 
 Next to the dataset, `<root>_memory` holds one frame per demo (the first) with the RGB-D camera
-(`observation.images.<cam>`, `<cam>_depth`, `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`),
+(`observation.images.<cam>`, its depth as LeRobot stores depth — `observation.images.<cam>_depth`, uint16 mm —,
+`<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`),
 the contact label and the pose: the input of `affordtraj-build-memory`. `meta/affordtraj_demos.json`
 records the task spec, demo seeds (evaluation must use disjoint ones), camera parameters and the report.
 """
@@ -51,7 +55,7 @@ from ...constants import (
     OBS_TARGET_POSE,
     CameraKeys,
 )
-from ...dataset_features import affordtraj_features, memory_features
+from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
 
 logger = logging.getLogger(__name__)
 
@@ -64,6 +68,8 @@ CONTACT_EVENTS = {
     "PushCube-v1": "push",
     "PokeCube-v1": "poke",
 }
+#: What the touching point of each event is (`tool_point`); the label is the object surface point nearest it.
+CONTACT_TOOLS = {"grasp": "left finger pad", "push": "TCP", "poke": "peg head"}
 #: Demo counts of the paper.
 PAPER_DEMO_COUNTS = {
     "PickCube-v1": 30,
@@ -102,14 +108,44 @@ class DemoReport:
 
 
 def tool_point(env, task: str, frame: dict, spec) -> np.ndarray:
-    """The demonstrator's touching point this step: the TCP, or PokeCube's peg head."""
+    """The demonstrator's touching point this step (module docstring): the left finger pad, the TCP, or
+    PokeCube's peg head, (3,) world metres."""
+    base = env.maniskill_env
     if CONTACT_EVENTS[task] == "poke":
-        base = env.maniskill_env
         peg = np.asarray(base.peg.pose.raw_pose.detach().cpu().numpy()).reshape(7)
         return from_object_frame(peg, np.array([base.peg_half_length, 0.0, 0.0]))
     names = list(spec.state_names)
     i = names.index("tcp_x")
-    return np.asarray(frame["agent_pos"][i : i + 3], np.float64)
+    tcp = np.asarray(frame["agent_pos"][i : i + 3], np.float64)
+    if CONTACT_EVENTS[task] != "grasp":
+        return tcp
+    finger = base.agent.finger1_link.pose.to_transformation_matrix().detach().cpu().numpy().reshape(4, 4)
+    closing_axis = finger[:3, 1]  # the left finger opens along its link's +y
+    return tcp + float(np.dot(finger[:3, 3] - tcp, closing_axis)) * closing_axis
+
+
+def object_surface(env, spec) -> np.ndarray:
+    """(F, 3, 3) triangles of the manipulated object's collision mesh in its own frame (metres).
+
+    Read after every reset: PegInsertionSide draws the peg's size per episode (and merges the per-episode
+    pegs into one actor, whose mesh ManiSkill's `get_collision_meshes` refuses: the single scene's entity
+    is read directly then).
+    """
+    actor = getattr(env.maniskill_env, spec.source_actor)
+    if getattr(actor, "merged", False):
+        from mani_skill.utils.geometry.trimesh_utils import get_component_meshes, merge_meshes
+        from sapien import physx
+
+        entity = actor._objs[0]  # one scene per env here (num_envs=1)
+        parts = [
+            merge_meshes(get_component_meshes(c)) for c in entity.components if isinstance(c, physx.PhysxRigidBaseComponent)
+        ]
+        mesh = merge_meshes([m for m in parts if m is not None])
+    else:
+        mesh = actor.get_first_collision_mesh(to_world_frame=False)
+    if mesh is None or len(mesh.faces) == 0:
+        raise ValueError(f"{spec.env_id}: `{spec.source_actor}` has no collision mesh to put the contact label on.")
+    return np.asarray(mesh.triangles, dtype=np.float64)
 
 
 def contact_step(task: str, actions: np.ndarray, poses: np.ndarray) -> int:
@@ -122,13 +158,14 @@ def contact_step(task: str, actions: np.ndarray, poses: np.ndarray) -> int:
 
 
 def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
-    """Run one demo; return its frames, actions and tool points, or None if it failed.
+    """Run one demo; return its frames, actions, tool points and object surface, or None if it failed.
 
     A demo that the observation function cannot process (e.g. every task pixel occluded: `maniskill_frame`
     raises ValueError) fails with its reason logged; the run goes on with the next seed.
     """
     frame, _ = env.reset(seed=seed)
     solution.reset(env)
+    surface = object_surface(env, env.task_spec)
     frames, actions, tools = [], [], []
     for step in range(max_steps):
         action = solution.act(env)
@@ -141,7 +178,7 @@ def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
             logger.warning("%s seed %d: step %d cannot be observed (%s); the demo fails", env.task, seed, step, err)
             return None
         if info["is_success"]:
-            return {"frames": frames, "actions": np.stack(actions), "tools": np.stack(tools)}
+            return {"frames": frames, "actions": np.stack(actions), "tools": np.stack(tools), "surface": surface}
         if terminated or truncated:
             break
     return None
@@ -154,7 +191,7 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
     k = contact_step(task, actions, poses)
     if k < 0:
         raise NoContactError(f"{task}: the demo has no contact event ({CONTACT_EVENTS[task]}).")
-    contacts = object_fixed_contacts(poses, episode["tools"][k], k)
+    contacts = object_fixed_contacts(poses, episode["tools"][k], k, surface=episode.get("surface"))
     out = []
     for t, f in enumerate(frames):
         future = future_indices(t, len(frames), horizon)
@@ -278,9 +315,10 @@ def generate_demos(
                 memory.add_frame(
                     {
                         keys.image: first["pixels"][camera],
+                        keys.image_depth: depth_to_millimetres(first[f"{camera}_depth"]),
                         **{
                             getattr(keys, k): np.asarray(first[f"{camera}_{k}"], np.float32)
-                            for k in ("depth", "segmentation", "intrinsics", "cam_to_world")
+                            for k in ("segmentation", "intrinsics", "cam_to_world")
                         },
                         OBS_CONTACT_POINT: frames[0][OBS_CONTACT_POINT],
                         OBS_OBJECT_POSE: frames[0][OBS_OBJECT_POSE],
@@ -311,6 +349,7 @@ def generate_demos(
         "camera_size": env.camera_size,
         "source_segmentation_id": source_id,
         "contact_event": CONTACT_EVENTS[task],
+        "contact_label": f"object surface point nearest the {CONTACT_TOOLS[CONTACT_EVENTS[task]]} at the contact step",
         "demo_seeds": report.seeds,
         "failed_seeds": report.failed_seeds,
         "report": asdict(report),
