@@ -48,7 +48,11 @@ def test_bad_config_values_raise(kwargs, match):
 
 
 def test_conditioning_modes_cover_the_papers_baselines():
-    assert set(CONDITIONING_MODES) == {"dp3", "center", "contact", "traj", "full"}
+    assert set(CONDITIONING_MODES) == {"dp3", "center", "contact", "traj", "spot", "full"}
+    # +Traj carries the object centre, AffordTrajDP the contact point; SPOT sees the poses themselves
+    assert CONDITIONING_MODES["traj"].anchor_key == "observation.object_center"
+    assert CONDITIONING_MODES["full"].anchor_key == "observation.contact_point"
+    assert CONDITIONING_MODES["spot"].trajectory == "pose" and CONDITIONING_MODES["spot"].anchor_key is None
 
 
 def test_cli_parses_preset_and_conditioning():

@@ -68,7 +68,7 @@ def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
 
 
 def test_quaternions_pass_through_translations_scaled(synthetic_dataset):
-    _, pre, _ = make_tiny_policy(synthetic_dataset, conditioning="traj")
+    _, pre, _ = make_tiny_policy(synthetic_dataset, conditioning="spot")
     obs = frame_observation(synthetic_dataset, 7)
     out = pre(obs)
     torch.testing.assert_close(out[OBS_OBJECT_POSE_TRAJECTORY][0, :, 3:], obs[OBS_OBJECT_POSE_TRAJECTORY][:, 3:])

@@ -38,12 +38,18 @@ class ConditioningSpec:
     Attributes:
         static_key: (3,) point encoded by the static-affordance MLP, or None.
         trajectory: None; "pose" for the future object poses T_{t+1..t+H} (H, 7); "affordance" for
-            the propagated contact point tau = [T_{t+k} c~] (H, 3). Both come from the pose-trajectory
-            model at inference and from the dataset's future poses in training.
+            the propagated point tau = [T_{t+k} c~] (H, 3). Both come from the pose-trajectory model at
+            inference and from the dataset's future poses in training.
+        anchor_key: (3,) point that "affordance" carries along the future poses (c~ = T_t^-1 of it).
     """
 
     static_key: str | None
     trajectory: str | None = None
+    anchor_key: str | None = None
+
+    def __post_init__(self):
+        if (self.trajectory == "affordance") != (self.anchor_key is not None):
+            raise ValueError("an 'affordance' trajectory needs an anchor_key, and only it has one.")
 
     @property
     def trajectory_dim(self) -> int:
@@ -58,10 +64,13 @@ CONDITIONING_MODES: dict[str, ConditioningSpec] = {
     "center": ConditioningSpec(OBS_OBJECT_CENTER),
     # +Contact (static contact, as in AffordDP without its replayed trajectory): the contact point.
     "contact": ConditioningSpec(OBS_CONTACT_POINT),
-    # +Traj (SPOT-style): predicted future object poses through the trajectory Transformer.
-    "traj": ConditioningSpec(None, "pose"),
+    # +Traj (the paper's DP3+Trajectory ablation): the object centre carried along the predicted poses,
+    # no contact semantics.
+    "traj": ConditioningSpec(None, "affordance", OBS_OBJECT_CENTER),
+    # SPOT: the predicted future object poses themselves (in the target frame), no contact.
+    "spot": ConditioningSpec(None, "pose"),
     # AffordTrajDP: anchor contact point c and its propagation tau through the predicted poses.
-    "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance"),
+    "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance", OBS_CONTACT_POINT),
 }
 
 
@@ -78,7 +87,7 @@ class AffordTrajConfig(PreTrainedConfig):
         - "observation.pointcloud" (N, 6) [x y z r g b] is required.
         - "observation.state" (S,) is required.
         - Depending on `conditioning`: "observation.contact_point" (3,), "observation.object_center"
-          (3,); for "traj" and "full" also "observation.object_pose" (7,), "observation.target_pose"
+          (3,); for "traj", "spot" and "full" also "observation.object_pose" (7,), "observation.target_pose"
           (7,) and, in training, "observation.object_pose_trajectory" (H, 7) (ground-truth future poses).
         Other `observation.*` features of the dataset are ignored by the model.
     Output: "action" (A,).
@@ -104,8 +113,10 @@ class AffordTrajConfig(PreTrainedConfig):
         preset: Architecture preset, "paper" or "small"; fills `down_dims` and
             `diffusion_step_embed_dim` where they are None.
         conditioning: What conditions the action model besides point cloud and state: "dp3" (none),
-            "center" (object centre point), "contact" (semantic contact point), "traj" (future
-            object poses, SPOT-style), "full" (contact point + affordance trajectory, AffordTrajDP).
+            "center" (object centre point), "contact" (semantic contact point), "traj" (the object
+            centre carried along the predicted poses: the paper's DP3+Trajectory), "spot" (the
+            predicted future object poses, SPOT), "full" (contact point + affordance trajectory,
+            AffordTrajDP). `CONDITIONING_MODES` says what each sees.
         num_points: Number of points N per cloud. None: taken from the dataset feature; if set, the
             dataset must match it.
         affordance_horizon: H, the number of future steps in the trajectory features (paper: 4).
@@ -245,7 +256,7 @@ class AffordTrajConfig(PreTrainedConfig):
     trajectory_noise_translation: float = 0.01
     trajectory_noise_rotation_deg: float = 2.0
 
-    # Pose-trajectory diffusion model ("traj" and "full").
+    # Pose-trajectory diffusion model ("traj", "spot" and "full").
     pose_denoiser: str = "mlp"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
@@ -399,6 +410,8 @@ class AffordTrajConfig(PreTrainedConfig):
         required: dict[str, tuple] = {OBS_POINTCLOUD: (self.num_points, POINT_DIM), OBS_STATE: (None,)}
         if spec.static_key is not None:
             required[spec.static_key] = (3,)
+        if spec.anchor_key is not None:
+            required[spec.anchor_key] = (3,)
         if spec.trajectory is not None:
             required[OBS_OBJECT_POSE] = (POSE_DIM,)
             required[OBS_TARGET_POSE] = (POSE_DIM,)

@@ -321,9 +321,10 @@ class AffordTrajModel(nn.Module):
         future = self.future_poses(batch)
         if self.config.conditioning_spec.trajectory == "pose":
             return future
-        # The contact point is fixed on the object: carry it from the current pose to each future one.
-        contact_in_object = pose_apply(pose_inverse(batch[OBS_OBJECT_POSE][:, -1]), batch[OBS_CONTACT_POINT][:, -1])
-        return propagate(future, contact_in_object)
+        # The anchor (contact point, or the centre for +Traj) is fixed on the object: carry it from the
+        # current pose to each future one.
+        anchor = batch[self.config.conditioning_spec.anchor_key][:, -1]
+        return propagate(future, pose_apply(pose_inverse(batch[OBS_OBJECT_POSE][:, -1]), anchor))
 
     def conditional_sample(
         self, global_cond: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None

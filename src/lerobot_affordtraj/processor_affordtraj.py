@@ -145,7 +145,7 @@ def make_anchor_step(config: AffordTrajConfig) -> AffordTrajAnchorStep:
     """The `affordtraj_anchor` step for `config`, with the memory file loaded when one is named."""
     spec = config.conditioning_spec
     step = AffordTrajAnchorStep(
-        produce_contact=spec.static_key == OBS_CONTACT_POINT or spec.trajectory == "affordance",
+        produce_contact=OBS_CONTACT_POINT in (spec.static_key, spec.anchor_key),
         produce_target_pose=spec.trajectory is not None,
         mode=config.anchor_mode,
         camera=config.anchor_camera,

@@ -53,7 +53,7 @@ class EvalPoseDatasetConfig:
 @dataclass
 class EvalPoseConfig:
     """Args:
-    policy: The checkpoint (`--policy.path`); its conditioning must have a pose model ("traj" or "full").
+    policy: The checkpoint (`--policy.path`); its conditioning must have a pose model ("traj", "spot" or "full").
     dataset: The held-out demos.
     output_dir: Where pose_eval.md / .json / .png are written (created; existing files are replaced).
     history_noise_mm: Std (mm, per axis) of the translation noise of the noisy-history run (0: skip that run).
@@ -92,7 +92,7 @@ class PosePredictor:
         if self.policy.model.pose_model is None:
             raise ValueError(
                 f"the checkpoint at {path} has conditioning={config.conditioning!r}, which has no pose model; "
-                "only 'traj' and 'full' checkpoints predict poses."
+                "only 'traj', 'spot' and 'full' checkpoints predict poses."
             )
         pre, _ = make_pre_post_processors(config, pretrained_path=path)
         self.geometry = next(s for s in pre.steps if isinstance(s, AffordTrajGeometryNormalizerStep))
