@@ -14,10 +14,7 @@
 
 import json
 import logging
-import math
 import os
-import re
-import subprocess
 import sys
 import time
 from dataclasses import asdict, dataclass
@@ -26,6 +23,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 
+from ..benchmark import parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
 
 logger = logging.getLogger(__name__)
@@ -60,48 +58,6 @@ class QuickstartConfig:
     eval_seed: int = 10_000
     anchor_mode: str = "perception"
     output_dir: str = "outputs/quickstart"
-
-
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def parse_losses(log: str, log_freq: int | None = None) -> list[tuple[int, float]]:
-    """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...").
-
-    LeRobot rounds big step numbers ("1K" for 1000..1099); with `log_freq` the steps are taken as
-    log_freq * (i + 1) instead.
-    """
-    scale = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9}
-    pairs = re.findall(r"step:([\d.]+)([KMB]?) .*? loss:([\d.eE+-]+)", log)
-    if log_freq:
-        return [((i + 1) * log_freq, float(v)) for i, (_, _, v) in enumerate(pairs)]
-    return [(int(float(n) * scale[u]), float(v)) for n, u, v in pairs]
-
-
-def run_logged(cmd: list[str], log_path: Path, env: dict | None = None) -> str:
-    """Run a CLI, streaming its output to the terminal and to `log_path`; raise with the tail on failure."""
-    print("$ " + " ".join(cmd), flush=True)
-    lines = []
-    with open(log_path, "w") as log, subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env
-    ) as proc:
-        for line in proc.stdout:
-            log.write(line)
-            lines.append(line)
-            if "Traceback" not in line and not line.startswith(" "):
-                sys.stdout.write(line)
-        proc.wait()
-    if proc.returncode != 0:
-        raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}); see {log_path}:\n{''.join(lines[-40:])}")
-    return "".join(lines)
 
 
 def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: Path, title: str) -> Path:

@@ -1,0 +1,426 @@
+"""The ManiSkill3 benchmark: cells (task, method, training seed) of demos → memory → `lerobot-train` →
+`lerobot-eval`, one JSON record per finished cell, and the report (markdown table + bar chart).
+
+A cell's record holds everything needed to trust and repeat it: successes per evaluation seed, the Wilson
+interval, steps, wall times, the git commit, the benchmark settings and the trained policy's config.
+Records are appended to one JSON-lines file; a cell whose key (`cell_key`) is already there is never run
+again, and a cell that was interrupted (its directory exists without a record) is deleted and restarted.
+Demos are generated once per task (`<output_dir>/demos/<task>`) and shared by every method and seed.
+
+Methods are `AffordTrajConfig.conditioning` values (`configuration_affordtraj.CONDITIONING_MODES`).
+"""
+
+import json
+import logging
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .fast_dataset import ENV_VAR
+
+logger = logging.getLogger(__name__)
+
+#: The paper's ManiSkill3 table (mean ± std over 5 seeds × 30 trials, %): method → task → (mean, std).
+PAPER_RESULTS = {
+    "dp3": {"PickCube-v1": (46.0, 7.6), "PegInsertionSide-v1": (23.3, 8.5), "PlugCharger-v1": (11.3, 5.1),
+            "StackCube-v1": (72.0, 7.7), "PokeCube-v1": (76.0, 8.0), "PushCube-v1": (84.7, 6.9)},
+    "afforddp": {"PickCube-v1": (52.7, 3.7), "PegInsertionSide-v1": (36.0, 10.9), "PlugCharger-v1": (14.7, 5.1),
+                 "StackCube-v1": (75.3, 12.8), "PokeCube-v1": (80.0, 8.5), "PushCube-v1": (88.0, 6.9)},
+    "spot": {"PickCube-v1": (56.7, 5.3), "PegInsertionSide-v1": (40.0, 7.5), "PlugCharger-v1": (12.0, 3.8),
+             "StackCube-v1": (84.0, 8.0), "PokeCube-v1": (86.7, 7.5), "PushCube-v1": (93.3, 5.3)},
+    "full": {"PickCube-v1": (60.7, 4.3), "PegInsertionSide-v1": (46.0, 6.0), "PlugCharger-v1": (24.7, 6.9),
+             "StackCube-v1": (92.0, 8.7), "PokeCube-v1": (96.7, 3.3), "PushCube-v1": (100.0, 0.0)},
+}
+#: The paper's column order.
+TASK_ORDER = ("PickCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "StackCube-v1", "PokeCube-v1", "PushCube-v1")
+METHOD_NAMES = {"dp3": "DP3", "center": "+Center", "contact": "+Contact", "traj": "+Traj", "spot": "SPOT",
+                "afforddp": "AffordDP", "full": "AffordTrajDP"}
+#: CPU protocol (small preset, 1 training seed): evaluation episodes per task; Peg and Plug fail slowly
+#: (300 steps), so 30.
+CPU_EVAL_EPISODES = {"PegInsertionSide-v1": 30, "PlugCharger-v1": 30}
+DEFAULT_EVAL_EPISODES = 50
+#: CPU protocol training steps per task at batch 32 (PushCube: the quickstart's 2400, where 1200 → 2400
+#: → 3600 steps gave 54 → 70 → 68 % success on validation seeds in an earlier run; the others start at the
+#: same budget until their own validation curves are in).
+CPU_STEPS = {task: 2400 for task in TASK_ORDER}
+#: Seed ranges. Final numbers: from `FINAL_EVAL_SEED`, never used for anything else (not for choosing steps,
+#: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...
+FINAL_EVAL_SEED = 200_000
+VALIDATION_SEED = 150_000
+
+
+@dataclass
+class BenchmarkSettings:
+    """Everything a cell's result depends on besides the code (the git commit is recorded next to it)."""
+
+    num_demos: int | None = None  # None: the paper's count per task
+    steps: int | None = None  # None: CPU_STEPS[task]
+    eval_episodes: int | None = None  # None: CPU_EVAL_EPISODES / DEFAULT_EVAL_EPISODES
+    eval_seed: int = FINAL_EVAL_SEED
+    preset: str = "small"
+    batch_size: int = 32
+    num_workers: int = 0
+    eval_batch_size: int = 1
+    anchor_mode: str = "perception"
+
+
+def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """95 % Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return 0.0, 1.0
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mcnemar_exact(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
+    """Exact (binomial) two-sided McNemar test of paired outcomes: (only a succeeds, only b succeeds, p)."""
+    if len(a) != len(b):
+        raise ValueError(f"paired outcomes must have equal length ({len(a)} vs {len(b)}).")
+    only_a = sum(x and not y for x, y in zip(a, b))
+    only_b = sum(y and not x for x, y in zip(a, b))
+    n, k = only_a + only_b, min(only_a, only_b)
+    if n == 0:
+        return only_a, only_b, 1.0
+    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2**n
+    return only_a, only_b, min(1.0, 2 * tail)
+
+
+def resolve(task: str, settings: BenchmarkSettings) -> dict:
+    """The concrete per-task values of `settings` (defaults of the CPU protocol filled in)."""
+    from .sim.maniskill.demos import PAPER_DEMO_COUNTS
+
+    return {
+        "num_demos": settings.num_demos or PAPER_DEMO_COUNTS[task],
+        "steps": settings.steps or CPU_STEPS[task],
+        "eval_episodes": settings.eval_episodes or CPU_EVAL_EPISODES.get(task, DEFAULT_EVAL_EPISODES),
+    }
+
+
+def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> dict:
+    """What identifies a cell: a record with the same key is the same experiment."""
+    return {"task": task, "method": method, "train_seed": seed, **resolve(task, settings),
+            "eval_seed": settings.eval_seed, "preset": settings.preset, "batch_size": settings.batch_size,
+            "anchor_mode": settings.anchor_mode}
+
+
+def load_records(path: Path) -> list[dict]:
+    """The records of a results file (none when it does not exist); a torn last line is reported and skipped."""
+    if not path.exists():
+        return []
+    records = []
+    for i, line in enumerate(path.read_text().splitlines()):
+        if not line.strip():
+            continue
+        try:
+            records.append(json.loads(line))
+        except json.JSONDecodeError:
+            logger.warning("%s line %d is not a JSON record (an interrupted write?); ignored", path, i + 1)
+    return records
+
+
+def parse_losses(log: str, log_freq: int | None = None) -> list[tuple[int, float]]:
+    """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...").
+
+    LeRobot rounds big step numbers ("1K" for 1000..1099); with `log_freq` the steps are taken as
+    log_freq * (i + 1) instead.
+    """
+    scale = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9}
+    pairs = re.findall(r"step:([\d.]+)([KMB]?) .*? loss:([\d.eE+-]+)", log)
+    if log_freq:
+        return [((i + 1) * log_freq, float(v)) for i, (_, _, v) in enumerate(pairs)]
+    return [(int(float(n) * scale[u]), float(v)) for n, u, v in pairs]
+
+
+def git_commit() -> str:
+    """The commit this code runs at (+ '-dirty' with uncommitted changes), or 'unknown' outside git."""
+    root = Path(__file__).resolve().parents[2]
+    try:
+        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                               capture_output=True, text=True, check=True).stdout.strip()
+        return sha.stdout.strip() + ("-dirty" if dirty else "")
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True) -> str:
+    """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure."""
+    if echo:
+        print("$ " + " ".join(cmd), flush=True)
+    lines = []
+    with open(log_path, "w") as log, subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env
+    ) as proc:
+        for line in proc.stdout:
+            log.write(line)
+            lines.append(line)
+            if echo and "Traceback" not in line and not line.startswith(" "):
+                sys.stdout.write(line)
+        proc.wait()
+    if proc.returncode != 0:
+        raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}); see {log_path}:\n{''.join(lines[-40:])}")
+    return "".join(lines)
+
+
+def task_name(task: str) -> str:
+    return task.split("-")[0].lower()
+
+
+def ensure_demos(task: str, demos_root: Path, num_demos: int) -> tuple[Path, Path, dict]:
+    """The task's demo dataset and memory file, generated once (a partial directory from an interrupted
+    generation, i.e. one without `meta/affordtraj_demos.json`, is removed and regenerated)."""
+    from .sim.maniskill.demos import generate_demos
+
+    data = demos_root / task_name(task)
+    memory_path = demos_root / f"{task_name(task)}_memory.safetensors"
+    meta_path = data / "meta" / "affordtraj_demos.json"
+    if meta_path.exists():
+        meta = json.loads(meta_path.read_text())
+        if len(meta["demo_seeds"]) < num_demos:
+            raise ValueError(
+                f"{data} holds {len(meta['demo_seeds'])} demos, the cell needs {num_demos}: use another --output_dir "
+                "(the benchmark never mixes demo sets)."
+            )
+    else:
+        for path in (data, Path(f"{data}_memory"), Path(f"{data}_planner")):
+            if path.exists():
+                logger.warning("removing %s (an interrupted demo generation)", path)
+                shutil.rmtree(path)
+        demos_root.mkdir(parents=True, exist_ok=True)
+        report = generate_demos(task, data, num_demos, 0)
+        print(f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
+              f"{report.failed_seeds})", flush=True)
+        meta = json.loads(meta_path.read_text())
+    if not memory_path.exists():
+        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+        from .affordance.image_encoders import make_image_encoder
+        from .affordance.memory import save_memory
+        from .cli.build_memory import build_memory_from_dataset
+
+        memory_data = LeRobotDataset(f"local/{task_name(task)}_memory", root=f"{data}_memory")
+        memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
+                                           make_image_encoder("color_shape"))
+        tmp = memory_path.with_suffix(".tmp")
+        save_memory(memory, tmp)
+        tmp.rename(memory_path)
+    return data, memory_path, meta
+
+
+def train_command(task: str, method: str, seed: int, steps: int, settings: BenchmarkSettings, data: Path,
+                  memory_path: Path, meta: dict, train_dir: Path) -> list[str]:
+    """The real `lerobot-train` of one cell."""
+    bin_dir = Path(sys.executable).parent
+    return [
+        str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", f"--policy.preset={settings.preset}",
+        f"--policy.conditioning={method}", f"--dataset.repo_id=local/{task_name(task)}", f"--dataset.root={data}",
+        f"--steps={steps}", f"--batch_size={settings.batch_size}", f"--num_workers={settings.num_workers}",
+        f"--seed={seed}", f"--save_freq={steps}", "--log_freq=50", f"--output_dir={train_dir}",
+        f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
+        f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
+        f"--policy.anchor_mode={settings.anchor_mode}", "--policy.push_to_hub=false", "--wandb.enable=false",
+    ]
+
+
+def eval_command(task: str, method: str, checkpoint: Path, episodes: int, settings: BenchmarkSettings,
+                 eval_dir: Path) -> list[str]:
+    """The real `lerobot-eval` of one cell (episode i uses seed eval_seed + i)."""
+    bin_dir = Path(sys.executable).parent
+    perception = settings.anchor_mode == "perception" and method != "dp3"
+    return [
+        str(bin_dir / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=maniskill", f"--env.task={task}",
+        f"--env.perception={'true' if perception else 'false'}", f"--eval.n_episodes={episodes}",
+        f"--eval.batch_size={settings.eval_batch_size}", f"--seed={settings.eval_seed}", f"--output_dir={eval_dir}",
+    ]
+
+
+def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, output_dir: Path) -> dict:
+    """Train and evaluate one cell from scratch; return its record (not yet written)."""
+    values = resolve(task, settings)
+    cell_dir = output_dir / "cells" / task_name(task) / method / f"seed{seed}"
+    if cell_dir.exists():
+        logger.warning("removing %s (an interrupted cell); it restarts from scratch", cell_dir)
+        shutil.rmtree(cell_dir)
+    cell_dir.mkdir(parents=True)
+    timings = {}
+    t0 = time.perf_counter()
+    data, memory_path, meta = ensure_demos(task, output_dir / "demos", values["num_demos"])
+    timings["demos_s"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    train_dir = cell_dir / "train"
+    cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
+    log = run_logged(cmd, cell_dir / "train.log", env={**os.environ, ENV_VAR: "1"}, echo=False)
+    timings["train_s"] = time.perf_counter() - t0
+    losses = parse_losses(log, log_freq=50)
+    checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
+
+    t0 = time.perf_counter()
+    eval_dir = cell_dir / "eval"
+    run_logged(eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
+               cell_dir / "eval.log", echo=False)
+    timings["eval_s"] = time.perf_counter() - t0
+    info = json.loads((eval_dir / "eval_info.json").read_text())
+    successes = [bool(s) for t in info["per_task"] for s in t["metrics"]["successes"]]
+    k, n = sum(successes), len(successes)
+    overlap = set(range(settings.eval_seed, settings.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
+    if overlap:
+        raise RuntimeError(f"{task}: evaluation seeds {sorted(overlap)} are demo seeds; choose another --eval_seed.")
+    return {
+        **cell_key(task, method, seed, settings),
+        "successes": k, "episodes": n, "success_rate": k / max(n, 1), "wilson95": list(wilson_interval(k, n)),
+        "per_seed": {str(settings.eval_seed + i): ok for i, ok in enumerate(successes)},
+        "final_loss": losses[-1][1] if losses else None, "loss_curve": losses[:: max(len(losses) // 50, 1)],
+        "timings_s": timings, "git_commit": git_commit(), "settings": asdict(settings),
+        "demo_seeds": meta["demo_seeds"], "contact_label": meta.get("contact_label"),
+        "policy_config": json.loads((checkpoint / "config.json").read_text()),
+        "checkpoint": str(checkpoint), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "cpu_count": os.cpu_count(),
+    }
+
+
+def run_benchmark(tasks: list[str], methods: list[str], seeds: list[int], settings: BenchmarkSettings,
+                  output_dir: Path, results: Path) -> list[dict]:
+    """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it finishes."""
+    from .configuration_affordtraj import CONDITIONING_MODES
+    from .sim.maniskill.demos import CONTACT_EVENTS
+
+    for task in tasks:
+        if task not in CONTACT_EVENTS:
+            raise ValueError(f"--tasks: {task!r} has no demonstrator; choose from {sorted(CONTACT_EVENTS)}.")
+    for method in methods:
+        if method not in CONDITIONING_MODES:
+            raise ValueError(f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}.")
+    done = [r for r in load_records(results)]
+    keys = [{k: r.get(k) for k in cell_key(tasks[0], methods[0], 0, settings)} for r in done]
+    cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
+    new = []
+    for i, (task, method, seed) in enumerate(cells):
+        key = cell_key(task, method, seed, settings)
+        if key in keys:
+            print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: done earlier (in {results})", flush=True)
+            continue
+        print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: running", flush=True)
+        record = run_cell(task, method, seed, settings, output_dir)
+        results.parent.mkdir(parents=True, exist_ok=True)
+        with open(results, "a") as f:
+            f.write(json.dumps(record) + "\n")
+        lo, hi = record["wilson95"]
+        print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: {record['successes']}/{record['episodes']} "
+              f"[{100 * lo:.1f}, {100 * hi:.1f}] %, train {record['timings_s']['train_s']:.0f} s, "
+              f"eval {record['timings_s']['eval_s']:.0f} s", flush=True)
+        new.append(record)
+    return new
+
+
+def _fmt_cell(records: list[dict]) -> str:
+    if len(records) == 1:
+        r = records[0]
+        lo, hi = r["wilson95"]
+        return f"{r['successes']}/{r['episodes']} = {100 * r['success_rate']:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]"
+    rates = np.array([100 * r["success_rate"] for r in records])
+    return f"{rates.mean():.1f} ± {rates.std(ddof=1):.1f} ({len(records)} seeds)"
+
+
+def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[Path, Path]:
+    """`benchmark.md` (per task and average, paper beside ours, paired McNemar against `baseline`) and
+    `benchmark.png` (grouped bars with Wilson whiskers) in `out_dir`."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    if not records:
+        raise ValueError("no benchmark records to report (run some cells first).")
+    tasks = [t for t in TASK_ORDER if any(r["task"] == t for r in records)]
+    tasks += sorted({r["task"] for r in records} - set(tasks))
+    methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in records)]
+    by = {}
+    for r in records:
+        by.setdefault((r["task"], r["method"]), []).append(r)
+    lines = ["| method | " + " | ".join(tasks) + " | average |", "|---" * (len(tasks) + 2) + "|"]
+    for m in methods:
+        cells, rates = [], []
+        for t in tasks:
+            rs = by.get((t, m), [])
+            cells.append(_fmt_cell(rs) if rs else "—")
+            if rs:
+                rates.append(np.mean([r["success_rate"] for r in rs]))
+        avg = f"{100 * np.mean(rates):.1f}" + ("" if len(rates) == len(tasks) else f" ({len(rates)} tasks)")
+        lines.append(f"| {METHOD_NAMES.get(m, m)} (ours) | " + " | ".join(cells) + f" | {avg} |")
+    for m in methods:
+        if m in PAPER_RESULTS:
+            vals = [PAPER_RESULTS[m].get(t) for t in tasks]
+            cells = [f"{v[0]:.1f} ± {v[1]:.1f}" if v else "—" for v in vals]
+            avg = np.mean([PAPER_RESULTS[m][t][0] for t in TASK_ORDER])
+            lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg:.1f} (6 tasks) |")
+    legend = ("Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's `eval_seed`; "
+              "several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials.")
+    lines += ["", legend, ""]
+    tests = []
+    for t in tasks:
+        for base in by.get((t, baseline), []):
+            for m in methods:
+                for r in by.get((t, m), []):
+                    if m == baseline or r["train_seed"] != base["train_seed"]:
+                        continue
+                    shared = sorted(set(r["per_seed"]) & set(base["per_seed"]), key=int)
+                    if not shared:
+                        continue
+                    only_m, only_b, p = mcnemar_exact([r["per_seed"][s] for s in shared],
+                                                      [base["per_seed"][s] for s in shared])
+                    tests.append(f"| {t} | {METHOD_NAMES.get(m, m)} | {r['train_seed']} | {len(shared)} | {only_m} | "
+                                 f"{only_b} | {p:.3g} |")
+    if tests:
+        name = METHOD_NAMES.get(baseline, baseline)
+        header = f"| task | method | training seed | paired episodes | only method succeeds | only {name} succeeds | p |"
+        lines += [f"Paired exact McNemar against {name} on shared evaluation seeds:", "", header,
+                  "|---|---|---|---|---|---|---|", *tests, ""]
+    commits = sorted({r["git_commit"] for r in records})
+    short = [c[:12] + ("-dirty" if c.endswith("-dirty") else "") for c in commits]
+    lines.append(f"Cells ran at commit(s): {', '.join(short)}.")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out_dir / "benchmark.md"
+    md.write_text("\n".join(lines) + "\n")
+
+    fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(tasks) + 2), 4))
+    width = 0.8 / max(len(methods), 1)
+    x = np.arange(len(tasks))
+    for j, m in enumerate(methods):
+        mean, lo_err, hi_err = [], [], []
+        for t in tasks:
+            rs = by.get((t, m), [])
+            k, n = sum(r["successes"] for r in rs), sum(r["episodes"] for r in rs)
+            rate = k / n if n else np.nan
+            lo, hi = wilson_interval(k, n) if n else (np.nan, np.nan)
+            mean.append(100 * rate)
+            lo_err.append(max(100 * (rate - lo), 0.0) if n else 0)
+            hi_err.append(max(100 * (hi - rate), 0.0) if n else 0)
+        xs = x + (j - (len(methods) - 1) / 2) * width
+        ax.bar(xs, mean, width, yerr=[lo_err, hi_err], capsize=3, label=METHOD_NAMES.get(m, m))
+        if m in PAPER_RESULTS:
+            paper = [PAPER_RESULTS[m].get(t, (np.nan,))[0] for t in tasks]
+            ax.plot(xs, paper, "kD", markersize=4, label="paper" if j == min(
+                i for i, mm in enumerate(methods) if mm in PAPER_RESULTS) else None)
+    ax.set_xticks(x, [task_name(t) for t in tasks])
+    ax.set_ylabel("success rate (%)")
+    ax.set_ylim(0, 105)
+    ax.set_title("ManiSkill3 success, 95 % Wilson intervals (◆ paper)", fontsize=10)
+    ax.legend(fontsize=8, ncol=min(len(methods), 4))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    png = out_dir / "benchmark.png"
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+    return md, png
