@@ -47,9 +47,8 @@ METHOD_NAMES = {"dp3": "DP3", "center": "+Center", "contact": "+Contact", "traj"
 #: (300 steps), so 30.
 CPU_EVAL_EPISODES = {"PegInsertionSide-v1": 30, "PlugCharger-v1": 30}
 DEFAULT_EVAL_EPISODES = 50
-#: CPU protocol training steps per task at batch 32 (PushCube: the quickstart's 2400, where 1200 → 2400
-#: → 3600 steps gave 54 → 70 → 68 % success on validation seeds in an earlier run; the others start at the
-#: same budget until their own validation curves are in).
+#: CPU protocol training steps per task at batch 32: provisionally the quickstart's 2400 everywhere, until
+#: each task's validation curve (`VALIDATION_SEED`) is measured (docs/benchmark.md).
 CPU_STEPS = {task: 2400 for task in TASK_ORDER}
 #: Seed ranges. Final numbers: from `FINAL_EVAL_SEED`, never used for anything else (not for choosing steps,
 #: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...

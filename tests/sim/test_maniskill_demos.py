@@ -35,7 +35,7 @@ def test_two_episode_pushcube_dataset_loads_with_stats(pushcube):
     root, report = pushcube
     assert report.succeeded == 2 and report.seeds == [0, 1], report
     ds = LeRobotDataset("local/pushcube", root=root)
-    assert ds.meta.total_episodes == 2 and ds.fps == 20
+    assert ds.meta.total_episodes == 2 and ds.fps == 20 and ds.meta.robot_type == "maniskill_panda"
     floats = [k for k, f in ds.meta.features.items() if f["dtype"] == "float32"]
     assert {OBS_POINTCLOUD, OBS_STATE, OBS_CONTACT_POINT, OBS_TARGET_POSE, ACTION} <= set(floats)
     for key in floats:

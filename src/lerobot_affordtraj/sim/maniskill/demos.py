@@ -278,6 +278,7 @@ def generate_demos(
         fps=20,
         features=affordtraj_features(num_points, list(spec.state_names), spec.action_names(env.control_mode), horizon),
         root=root,
+        robot_type=f"maniskill_{spec.robot_uids}",
         use_videos=False,
     )
     memory = LeRobotDataset.create(
@@ -285,6 +286,7 @@ def generate_demos(
         fps=20,
         features=memory_features(camera, env.camera_size, env.camera_size),
         root=memory_root,
+        robot_type=f"maniskill_{spec.robot_uids}",
         use_videos=False,
     )
     keys = CameraKeys(camera)
