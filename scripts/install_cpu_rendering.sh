@@ -3,8 +3,12 @@
 # SAPIEN needs Vulkan descriptor-indexing features that Debian 12's Mesa 22.3 llvmpipe lacks; Mesa 25 from
 # bookworm-backports has them. With an NVIDIA GPU (its Vulkan driver installed) nothing is needed: this
 # script then does nothing. Idempotent. Needs root (or sudo) and access to the Debian package mirror.
+# SKIP_SYSTEM_PACKAGES=1 skips it (nothing on the system is changed; SAPIEN needs Mesa >= 23 or a GPU).
 set -euo pipefail
 
+if [ "${SKIP_SYSTEM_PACKAGES:-0}" = 1 ]; then
+  echo "[cpu-rendering] SKIP_SYSTEM_PACKAGES=1: not adding bookworm-backports, not installing mesa-vulkan-drivers"; exit 0
+fi
 if command -v nvidia-smi >/dev/null 2>&1 && nvidia-smi -L >/dev/null 2>&1; then
   echo "[cpu-rendering] NVIDIA GPU present: nothing to install"; exit 0
 fi
@@ -23,6 +27,7 @@ if [ -n "$major" ] && [ "$major" -ge 23 ] && dpkg-query -W libvulkan1 >/dev/null
   echo "[cpu-rendering] mesa-vulkan-drivers $major.x already installed"; exit 0
 fi
 
+echo "[cpu-rendering] will add bookworm-backports (if absent) and install mesa-vulkan-drivers libvulkan1 from it"
 # Add bookworm-backports next to the machine's existing Debian source (same URIs and keyring).
 if ! grep -rqs 'bookworm-backports' /etc/apt/sources.list /etc/apt/sources.list.d/; then
   uri="$(grep -rhs '^URIs:' /etc/apt/sources.list.d/*.sources | grep -v security | head -n1 | awk '{print $2}')"

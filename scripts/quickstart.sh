@@ -7,5 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install_cpu_rendering.sh
+# FFmpeg's libraries, so torchcodec loads (LeRobot otherwise logs its load failure at every dataset open).
+bash scripts/install_ffmpeg.sh
 bash scripts/setup.sh dev,sim
 exec .venv/bin/affordtraj-quickstart "$@"

@@ -4,6 +4,8 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 # The ManiSkill3 tests render on the CPU: Mesa >= 23 llvmpipe on Debian 12 (no-op elsewhere / with a GPU).
 bash scripts/install_cpu_rendering.sh
+# FFmpeg's libraries, so torchcodec loads (LeRobot otherwise logs its load failure at every dataset open).
+bash scripts/install_ffmpeg.sh
 # The real-arm tests import pyrealsense2, which needs the system libusb-1.0.
 bash scripts/install_robot_deps.sh
 bash scripts/setup.sh dev,sim,robots
