@@ -29,6 +29,10 @@ OBS_AFFORDANCE_TRAJECTORY = "observation.affordance_trajectory"
 OBS_OBJECT_POSE_TRAJECTORY = "observation.object_pose_trajectory"
 #: (7,) current pose of the manipulated (source) object, point-cloud frame.
 OBS_OBJECT_POSE = "observation.object_pose"
+#: (7,) pose of the manipulated object at the episode's first frame, point-cloud frame: where AffordDP's
+#: one-shot transfer happens (its contact is held there). Datasets carry it; at inference the anchor step
+#: writes the first tracked pose.
+OBS_INITIAL_OBJECT_POSE = "observation.initial_object_pose"
 #: (7,) pose of the target-object frame, point-cloud frame (eq:src_in_tgt). Single-object tasks: the
 #: object's pose at the episode's first frame; two-object tasks: the target object's current pose.
 OBS_TARGET_POSE = "observation.target_pose"

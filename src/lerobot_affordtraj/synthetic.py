@@ -20,6 +20,7 @@ from .constants import (
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_OBJECT_CENTER,
+    OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
@@ -220,6 +221,7 @@ def synthetic_features(num_points: int, horizon: int, camera: bool = False) -> d
         OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
         OBS_OBJECT_CENTER: {"dtype": "float32", "shape": (3,), "names": ["x", "y", "z"]},
         OBS_OBJECT_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": POSE_NAMES},
+        OBS_INITIAL_OBJECT_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": POSE_NAMES},
         OBS_TARGET_POSE: {"dtype": "float32", "shape": (POSE_DIM,), "names": POSE_NAMES},
         OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
         OBS_OBJECT_POSE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, POSE_DIM), "names": None},
@@ -257,6 +259,7 @@ def synthetic_episode(
                 OBS_CONTACT_POINT: scene.contact(t).astype(np.float32),
                 # Single-object task: the target frame is the object's pose at the first frame.
                 OBS_TARGET_POSE: scene.pose(0).astype(np.float32),
+                OBS_INITIAL_OBJECT_POSE: scene.pose(0).astype(np.float32),
                 OBS_AFFORDANCE_TRAJECTORY: np.stack([scene.contact(k) for k in future]).astype(np.float32),
                 OBS_OBJECT_POSE_TRAJECTORY: np.stack([scene.pose(k) for k in future]).astype(np.float32),
                 ACTION: action,

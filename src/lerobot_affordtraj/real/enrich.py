@@ -8,6 +8,7 @@ read back in millimetres), `observation.state` with our followers' `.pos` featur
 
 Output (`<out>`): per frame `observation.pointcloud` (N, 6), `observation.state` (the recorded state's
 `.pos`/`.vel` entries: exactly what `lerobot-rollout` hands the policy), `observation.object_pose`,
+`observation.initial_object_pose`,
 `observation.target_pose`, `observation.object_center`, `observation.contact_point`, the future-pose and
 affordance-trajectory labels, `action` (unchanged); fps as recorded; stats for every float feature.
 `<out>_memory`: the first frame of each episode with the camera image, depth (LeRobot's convention, mm), the object mask (as
@@ -38,6 +39,7 @@ from ..constants import (
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_OBJECT_CENTER,
+    OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
@@ -240,6 +242,7 @@ def enrich_dataset(
                     OBS_POINTCLOUD: f["cloud"].astype(np.float32),
                     OBS_STATE: f["state"][keep],
                     OBS_OBJECT_POSE: f["pose"],
+                    OBS_INITIAL_OBJECT_POSE: frames[0]["pose"].astype(np.float32),
                     OBS_TARGET_POSE: (f["target"] if f["target"] is not None else frames[0]["pose"]).astype(np.float32),
                     OBS_OBJECT_CENTER: f["pose"][:3].astype(np.float32),
                     OBS_CONTACT_POINT: contacts[t].astype(np.float32),

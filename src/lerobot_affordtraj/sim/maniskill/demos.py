@@ -12,7 +12,7 @@ Observations are `observation.maniskill_frame` — the function the eval env use
 evaluation see identical processed observations.
 
 Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_names), `observation.object_pose`,
-`observation.target_pose` (7,), `observation.object_center` (3,), `observation.contact_point` (3,),
+`observation.initial_object_pose` (the first frame's), `observation.target_pose` (7,), `observation.object_center` (3,), `observation.contact_point` (3,),
 `observation.object_pose_trajectory` (H, 7) and `observation.affordance_trajectory` (H, 3) (the next H
 poses / contact points; the last pose repeats past the episode end), `action`. fps = 20 (ManiSkill's
 control frequency).
@@ -47,6 +47,7 @@ from ...constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
@@ -200,6 +201,7 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
                 OBS_POINTCLOUD: f["pointcloud"],
                 OBS_STATE: f["agent_pos"],
                 OBS_OBJECT_POSE: f["object_pose"],
+                OBS_INITIAL_OBJECT_POSE: frames[0]["object_pose"],
                 OBS_TARGET_POSE: f["target_pose"],
                 OBS_OBJECT_CENTER: f["object_center"],
                 OBS_CONTACT_POINT: contacts[t].astype(np.float32),
