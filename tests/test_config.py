@@ -48,7 +48,8 @@ def test_bad_config_values_raise(kwargs, match):
 
 
 def test_conditioning_modes_cover_the_papers_baselines():
-    assert set(CONDITIONING_MODES) == {"dp3", "center", "contact", "traj", "spot", "full"}
+    assert set(CONDITIONING_MODES) == {"dp3", "center", "contact", "traj", "spot", "afforddp", "full"}
+    assert CONDITIONING_MODES["afforddp"].static_held and not CONDITIONING_MODES["afforddp"].has_pose_model
     # +Traj carries the object centre, AffordTrajDP the contact point; SPOT sees the poses themselves
     assert CONDITIONING_MODES["traj"].anchor_key == "observation.object_center"
     assert CONDITIONING_MODES["full"].anchor_key == "observation.contact_point"

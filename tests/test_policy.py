@@ -23,8 +23,8 @@ def test_forward_and_backward_each_conditioning(synthetic_dataset, conditioning,
     spec = CONDITIONING_MODES[conditioning]
     assert (policy.model.static_affordance_encoder is not None) == (spec.static_key is not None)
     assert (policy.model.trajectory_encoder is not None) == (spec.trajectory is not None)
-    assert (policy.model.pose_model is not None) == (spec.trajectory is not None)
-    assert ("pose_loss" in info) == (spec.trajectory is not None)
+    assert (policy.model.pose_model is not None) == spec.has_pose_model
+    assert ("pose_loss" in info) == spec.has_pose_model
 
 
 def test_training_reduces_both_losses(synthetic_dataset):

@@ -201,6 +201,12 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int) -> tuple[Path, Pat
         print(f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
               f"{report.failed_seeds})", flush=True)
         meta = json.loads(meta_path.read_text())
+    if memory_path.exists():
+        from .affordance.memory import load_memory
+
+        if int(load_memory(memory_path).motion_length.min()) < 2:  # built before memories held motions
+            logger.warning("rebuilding %s: it holds no demo motions (AffordDP replays them)", memory_path)
+            memory_path.unlink()
     if not memory_path.exists():
         from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -209,8 +215,9 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int) -> tuple[Path, Pat
         from .cli.build_memory import build_memory_from_dataset
 
         memory_data = LeRobotDataset(f"local/{task_name(task)}_memory", root=f"{data}_memory")
+        demos = LeRobotDataset(f"local/{task_name(task)}", root=data)
         memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
-                                           make_image_encoder("color_shape"))
+                                           make_image_encoder("color_shape"), motion_dataset=demos)
         tmp = memory_path.with_suffix(".tmp")
         save_memory(memory, tmp)
         tmp.rename(memory_path)

@@ -7,7 +7,9 @@ from lerobot.configs.types import PolicyFeature
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from .constants import (
+    OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
@@ -38,22 +40,34 @@ class ConditioningSpec:
     Attributes:
         static_key: (3,) point encoded by the static-affordance MLP, or None.
         trajectory: None; "pose" for the future object poses T_{t+1..t+H} (H, 7); "affordance" for
-            the propagated point tau = [T_{t+k} c~] (H, 3). Both come from the pose-trajectory model at
-            inference and from the dataset's future poses in training.
+            the propagated point tau = [T_{t+k} c~] (H, 3) — both from the pose-trajectory model at
+            inference and from the dataset's future poses in training —; "replay" for the retrieved
+            demo's contact trajectory (H, 3) as the anchor step replays it (AffordDP: no pose model; in
+            training the dataset's `observation.affordance_trajectory`, the demo's own).
         anchor_key: (3,) point that "affordance" carries along the future poses (c~ = T_t^-1 of it).
+        static_held: The static point is held where it was at the episode's first frame,
+            T_0 T_t^-1 p_t (AffordDP's one-shot transfer), instead of following the tracked object.
     """
 
     static_key: str | None
     trajectory: str | None = None
     anchor_key: str | None = None
+    static_held: bool = False
 
     def __post_init__(self):
         if (self.trajectory == "affordance") != (self.anchor_key is not None):
             raise ValueError("an 'affordance' trajectory needs an anchor_key, and only it has one.")
+        if self.static_held and self.static_key is None:
+            raise ValueError("static_held needs a static_key.")
 
     @property
     def trajectory_dim(self) -> int:
-        return {None: 0, "pose": POSE_DIM, "affordance": 3}[self.trajectory]
+        return {None: 0, "pose": POSE_DIM, "affordance": 3, "replay": 3}[self.trajectory]
+
+    @property
+    def has_pose_model(self) -> bool:
+        """Whether the trajectory comes from the policy's own pose-trajectory model."""
+        return self.trajectory in ("pose", "affordance")
 
 
 #: The paper's baselines and ablations as configurations of one policy.
@@ -69,6 +83,9 @@ CONDITIONING_MODES: dict[str, ConditioningSpec] = {
     "traj": ConditioningSpec(None, "affordance", OBS_OBJECT_CENTER),
     # SPOT: the predicted future object poses themselves (in the target frame), no contact.
     "spot": ConditioningSpec(None, "pose"),
+    # AffordDP: the contact point held at its first-frame position and the retrieved demo's contact
+    # trajectory, transferred once at the first frame and replayed by episode step (fixed for the episode).
+    "afforddp": ConditioningSpec(OBS_CONTACT_POINT, "replay", static_held=True),
     # AffordTrajDP: anchor contact point c and its propagation tau through the predicted poses.
     "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance", OBS_CONTACT_POINT),
 }
@@ -88,7 +105,10 @@ class AffordTrajConfig(PreTrainedConfig):
         - "observation.state" (S,) is required.
         - Depending on `conditioning`: "observation.contact_point" (3,), "observation.object_center"
           (3,); for "traj", "spot" and "full" also "observation.object_pose" (7,), "observation.target_pose"
-          (7,) and, in training, "observation.object_pose_trajectory" (H, 7) (ground-truth future poses).
+          (7,) and, in training, "observation.object_pose_trajectory" (H, 7) (ground-truth future poses);
+          for "afforddp" "observation.object_pose", "observation.initial_object_pose" (7,) and
+          "observation.affordance_trajectory" (H, 3) (the dataset's in training, the anchor step's replay
+          at inference).
         Other `observation.*` features of the dataset are ignored by the model.
     Output: "action" (A,).
 
@@ -115,8 +135,9 @@ class AffordTrajConfig(PreTrainedConfig):
         conditioning: What conditions the action model besides point cloud and state: "dp3" (none),
             "center" (object centre point), "contact" (semantic contact point), "traj" (the object
             centre carried along the predicted poses: the paper's DP3+Trajectory), "spot" (the
-            predicted future object poses, SPOT), "full" (contact point + affordance trajectory,
-            AffordTrajDP). `CONDITIONING_MODES` says what each sees.
+            predicted future object poses, SPOT), "afforddp" (the contact point held at the first
+            frame + the retrieved demo's replayed contact trajectory, AffordDP), "full" (contact point +
+            affordance trajectory, AffordTrajDP). `CONDITIONING_MODES` says what each sees.
         num_points: Number of points N per cloud. None: taken from the dataset feature; if set, the
             dataset must match it.
         affordance_horizon: H, the number of future steps in the trajectory features (paper: 4).
@@ -358,7 +379,7 @@ class AffordTrajConfig(PreTrainedConfig):
                 f"`trajectory_training_source` must be one of {TRAJECTORY_SOURCES}, "
                 f"got {self.trajectory_training_source!r}."
             )
-        if self.conditioning_spec.trajectory is not None:
+        if self.conditioning_spec.has_pose_model:
             if self.n_obs_steps < 2:
                 raise ValueError("conditioning with a trajectory needs n_obs_steps >= 2 (the pose history).")
             if self.pose_denoiser == "unet" and self.affordance_horizon % (2 ** (len(self.pose_down_dims) - 1)):
@@ -375,14 +396,13 @@ class AffordTrajConfig(PreTrainedConfig):
         if self.pose_denoiser not in POSE_DENOISERS:
             raise ValueError(f"`pose_denoiser` must be one of {POSE_DENOISERS}, got {self.pose_denoiser!r}.")
         if self.drop_n_last_frames is None:
-            has_pose_model = self.conditioning_spec.trajectory is not None
-            self.drop_n_last_frames = 0 if has_pose_model else self.action_drop_n_last_frames
+            self.drop_n_last_frames = 0 if self.conditioning_spec.has_pose_model else self.action_drop_n_last_frames
         if self.drop_n_last_frames < 0 or self.action_drop_n_last_frames < 0:
             raise ValueError("`drop_n_last_frames` and `action_drop_n_last_frames` must be >= 0.")
         # The action-loss mask and the pose model's future mask read `action_is_pad` at these positions.
         needed = self.n_obs_steps + max(
             self.action_drop_n_last_frames if self.drop_n_last_frames < self.action_drop_n_last_frames else 0,
-            self.affordance_horizon if self.conditioning_spec.trajectory is not None else 0,
+            self.affordance_horizon if self.conditioning_spec.has_pose_model else 0,
         )
         if self.horizon < needed:
             raise ValueError(
@@ -412,7 +432,12 @@ class AffordTrajConfig(PreTrainedConfig):
             required[spec.static_key] = (3,)
         if spec.anchor_key is not None:
             required[spec.anchor_key] = (3,)
-        if spec.trajectory is not None:
+        if spec.static_held:
+            required[OBS_OBJECT_POSE] = (POSE_DIM,)
+            required[OBS_INITIAL_OBJECT_POSE] = (POSE_DIM,)
+        if spec.trajectory == "replay":
+            required[OBS_AFFORDANCE_TRAJECTORY] = (self.affordance_horizon, 3)
+        if spec.has_pose_model:
             required[OBS_OBJECT_POSE] = (POSE_DIM,)
             required[OBS_TARGET_POSE] = (POSE_DIM,)
             if training:

@@ -51,7 +51,7 @@ POINT_DIM = 6
 #: Keys whose last dimension is an xyz point in the point-cloud frame.
 POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY)
 #: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
-POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE)
+POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_INITIAL_OBJECT_POSE)
 
 
 class CameraKeys:

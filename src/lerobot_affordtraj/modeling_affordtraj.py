@@ -17,7 +17,8 @@ from .affordance.se3 import perturb_poses, pose_apply, pose_compose, pose_in_fra
 from .configuration_affordtraj import AffordTrajConfig
 from .constants import (
     ACTION,
-    OBS_CONTACT_POINT,
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
@@ -196,7 +197,7 @@ class AffordTrajModel(nn.Module):
         self.pose_model = None
         self.last_trajectory: Tensor | None = None
         traj_dim = 0
-        if spec.trajectory is not None:
+        if spec.has_pose_model:
             self.pose_model = PoseTrajectoryDiffusion(
                 history=config.n_obs_steps,
                 horizon=config.affordance_horizon,
@@ -219,6 +220,7 @@ class AffordTrajModel(nn.Module):
                 history_noise_deg=config.pose_history_noise_deg,
                 history_noise_prob=config.pose_history_noise_prob,
             )
+        if spec.trajectory is not None:
             self.trajectory_encoder = AffordTrajTrajectoryEncoder(
                 in_dim=spec.trajectory_dim,
                 length=config.affordance_horizon,
@@ -251,9 +253,9 @@ class AffordTrajModel(nn.Module):
         Args:
             batch: "observation.pointcloud" (B, T, N, 6), "observation.state" (B, T, S), per
                 conditioning "…contact_point"/"…object_center" (B, T, 3), "…object_pose" and
-                "…target_pose" (B, T, 7), in training "…object_pose_trajectory" (B, T, H, 7).
+                "…target_pose" (B, T, 7), in training "…object_pose_trajectory" (B, T, H, 7); AffordDP
+                "…initial_object_pose" (B, T, 7) and "…affordance_trajectory" (B, T, H, 3).
         """
-        spec = self.config.conditioning_spec
         points = batch[OBS_POINTCLOUD]
         b = points.shape[0]
         if not self.config.pointcloud_use_rgb:
@@ -263,7 +265,7 @@ class AffordTrajModel(nn.Module):
             self.state_encoder(batch[OBS_STATE].flatten(0, 1)),
         ]
         if self.static_affordance_encoder is not None:
-            features.append(self.static_affordance_encoder(batch[spec.static_key].flatten(0, 1)))
+            features.append(self.static_affordance_encoder(self.static_point(batch).flatten(0, 1)))
         # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
         cond = torch.cat(features, dim=-1).reshape(b, -1)
         if self.trajectory_encoder is not None:
@@ -272,6 +274,16 @@ class AffordTrajModel(nn.Module):
                 self.last_trajectory = trajectory.detach()
             cond = torch.cat([cond, self.trajectory_encoder(trajectory)], dim=-1)
         return cond
+
+    def static_point(self, batch: dict[str, Tensor]) -> Tensor:
+        """(B, T, 3) the static affordance point: as observed, or (`static_held`, AffordDP) held where it
+        was at the episode's first frame, T_0 T_t^-1 p_t (the same in training and at inference)."""
+        spec = self.config.conditioning_spec
+        point = batch[spec.static_key]
+        if not spec.static_held:
+            return point
+        in_object = pose_apply(pose_inverse(batch[OBS_OBJECT_POSE]), point)
+        return pose_apply(batch[OBS_INITIAL_OBJECT_POSE], in_object)
 
     def pose_history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
         """(frame (B, 7), history (B, T, 7)): the target frame now and the object poses in it (eq:src_in_tgt)."""
@@ -318,6 +330,8 @@ class AffordTrajModel(nn.Module):
 
     def trajectory(self, batch: dict[str, Tensor]) -> Tensor:
         """The trajectory the trajectory encoder sees: poses (B, H, 7) or tau (B, H, 3)."""
+        if self.config.conditioning_spec.trajectory == "replay":
+            return batch[OBS_AFFORDANCE_TRAJECTORY][:, -1]
         future = self.future_poses(batch)
         if self.config.conditioning_spec.trajectory == "pose":
             return future

@@ -146,7 +146,10 @@ def make_anchor_step(config: AffordTrajConfig) -> AffordTrajAnchorStep:
     spec = config.conditioning_spec
     step = AffordTrajAnchorStep(
         produce_contact=OBS_CONTACT_POINT in (spec.static_key, spec.anchor_key),
-        produce_target_pose=spec.trajectory is not None,
+        produce_target_pose=spec.has_pose_model,
+        produce_initial_pose=spec.static_held,
+        produce_replay=spec.trajectory == "replay",
+        replay_horizon=config.affordance_horizon,
         mode=config.anchor_mode,
         camera=config.anchor_camera,
         target_segmentation_ids=list(config.anchor_target_segmentation_ids or []) or None,

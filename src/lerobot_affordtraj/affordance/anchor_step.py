@@ -8,6 +8,11 @@ then writes
 
     observation.contact_point = T_t c~          (B, 3), T_t = observation.object_pose (tracked)
     observation.target_pose   = T_0             (B, 7), only when the observation has none
+    observation.initial_object_pose = T_0       (B, 7), AffordDP (`produce_initial_pose`)
+    observation.affordance_trajectory           (B, H, 3), AffordDP (`produce_replay`): the retrieved
+        demo's contact trajectory transferred once at the first frame, T_0 R_{s+k} c~ for k = 1..H at
+        episode step s (R_j = the demo's motion relative to its first pose, clipped to its last step),
+        fixed for the episode whatever the object does
 
 in the point-cloud frame, in metres (it runs before the normalizers). The policy carries the contact
 point into the affordance trajectory with its own pose model. Keys already present (datasets with
@@ -33,10 +38,17 @@ from lerobot.lerobot_types import TransitionKey
 from lerobot.processor import ProcessorStep, ProcessorStepRegistry
 from torch import Tensor
 
-from ..constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
+from ..constants import (
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_CONTACT_POINT,
+    OBS_EPISODE_STEP,
+    OBS_INITIAL_OBJECT_POSE,
+    OBS_OBJECT_POSE,
+    OBS_TARGET_POSE,
+)
 from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, RGBDView, batched, estimate_anchor, rgbd_view
-from .memory import STATE_KEYS, AffordanceMemory
-from .se3 import check_pose, pose_apply
+from .memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
+from .se3 import check_pose, pose_apply, pose_compose
 
 logger = logging.getLogger(__name__)
 
@@ -51,6 +63,10 @@ class AffordTrajAnchorStep(ProcessorStep):
     Attributes:
         produce_contact: Write `observation.contact_point` (conditionings that read it).
         produce_target_pose: Write `observation.target_pose` = the first pose (pose-trajectory conditionings).
+        produce_initial_pose: Write `observation.initial_object_pose` = the first pose (AffordDP).
+        produce_replay: Write `observation.affordance_trajectory` = the retrieved demo's replayed contact
+            trajectory (AffordDP; the memory must hold the demos' motions).
+        replay_horizon: H of the replayed trajectory.
         mode: "perception" (retrieval + correspondence + depth) or "privileged" (retrieval, then the
             demo's object-frame contact; simulation only).
         camera: Camera name whose `observation.images.<cam>`, `<cam>_depth`, `<cam>_mask` or
@@ -69,6 +85,9 @@ class AffordTrajAnchorStep(ProcessorStep):
 
     produce_contact: bool = True
     produce_target_pose: bool = True
+    produce_initial_pose: bool = False
+    produce_replay: bool = False
+    replay_horizon: int = 4
     mode: str = "perception"
     camera: str | None = None
     target_segmentation_ids: list[int] | None = None
@@ -102,6 +121,7 @@ class AffordTrajAnchorStep(ProcessorStep):
         """Forget every episode (lerobot-rollout calls this between episodes)."""
         self._anchors: list[Anchor | None] = []
         self._first_pose: list[Tensor | None] = []
+        self._steps: list[int] = []
         self._last_pose: Tensor | None = None
 
     @property
@@ -121,8 +141,11 @@ class AffordTrajAnchorStep(ProcessorStep):
         if not state:
             return
         tensors = {k.removeprefix("memory."): v for k, v in state.items() if k.startswith("memory.")}
-        if set(tensors) != set(STATE_KEYS):
-            raise ValueError(f"affordtraj_anchor state has {sorted(tensors)}, expected {list(STATE_KEYS)}.")
+        if not set(STATE_KEYS) <= set(tensors) <= {*STATE_KEYS, *OPTIONAL_STATE_KEYS}:
+            raise ValueError(
+                f"affordtraj_anchor state has {sorted(tensors)}, expected {list(STATE_KEYS)} "
+                f"(+ optionally {list(OPTIONAL_STATE_KEYS)})."
+            )
         self.memory = AffordanceMemory.from_state_dict(self.memory_tasks, self.memory_encoder, tensors)
 
     def transform_features(
@@ -150,7 +173,9 @@ class AffordTrajAnchorStep(ProcessorStep):
         obs = transition.get(TransitionKey.OBSERVATION) or {}
         need_contact = self.produce_contact and OBS_CONTACT_POINT not in obs
         need_target = self.produce_target_pose and OBS_TARGET_POSE not in obs
-        if not (need_contact or need_target):
+        need_initial = self.produce_initial_pose and OBS_INITIAL_OBJECT_POSE not in obs
+        need_replay = self.produce_replay and OBS_AFFORDANCE_TRAJECTORY not in obs
+        if not (need_contact or need_target or need_initial or need_replay):
             return transition
         if OBS_OBJECT_POSE not in obs:
             raise ValueError(
@@ -176,14 +201,30 @@ class AffordTrajAnchorStep(ProcessorStep):
             out[OBS_CONTACT_POINT] = pose_apply(pose, c_obj)
         if need_target:
             out[OBS_TARGET_POSE] = torch.stack(self._first_pose)
+        if need_initial:
+            out[OBS_INITIAL_OBJECT_POSE] = torch.stack(self._first_pose)
+        if need_replay:
+            if OBS_EPISODE_STEP in obs:  # the env's own step count, when it hands one over
+                steps = torch.as_tensor(obs[OBS_EPISODE_STEP]).reshape(pose.shape[0], -1)[:, 0]
+                self._steps = [round(float(v)) for v in steps]
+            out[OBS_AFFORDANCE_TRAJECTORY] = torch.stack([self._replay(b) for b in range(pose.shape[0])])
+        self._steps = [s + 1 for s in self._steps]
         new = dict(transition)
         new[TransitionKey.OBSERVATION] = out
         return new
 
+    def _replay(self, b: int) -> Tensor:
+        """(H, 3) the replayed demo contact trajectory of env b at its current episode step."""
+        anchor = self._anchors[b]
+        motion = self.memory.relative_motion(anchor.entry)
+        steps = torch.clamp(torch.arange(1, self.replay_horizon + 1) + self._steps[b], max=len(motion) - 1)
+        c_obj = torch.as_tensor(anchor.contact_in_object, dtype=torch.float32)
+        return pose_apply(pose_compose(self._first_pose[b].expand(len(steps), 7), motion[steps]), c_obj)
+
     def _episode_starts(self, obs: dict, pose: Tensor) -> list[bool]:
         b = pose.shape[0]
         if len(self._anchors) != b:
-            self._anchors, self._first_pose = [None] * b, [None] * b
+            self._anchors, self._first_pose, self._steps = [None] * b, [None] * b, [0] * b
             return [True] * b
         if OBS_EPISODE_STEP in obs:
             step = torch.as_tensor(obs[OBS_EPISODE_STEP]).reshape(b, -1)[:, 0].cpu()
@@ -203,7 +244,8 @@ class AffordTrajAnchorStep(ProcessorStep):
 
     def _start_episode(self, b: int, obs: dict, pose: Tensor, task: str) -> None:
         self._first_pose[b] = pose[b].clone()
-        if not self.produce_contact:
+        self._steps[b] = 0
+        if not (self.produce_contact or self.produce_replay):
             return
         view = self._view(obs, b) if self.camera else None
         encoder, matcher = self._backends() if view is not None else (None, None)
@@ -211,6 +253,12 @@ class AffordTrajAnchorStep(ProcessorStep):
             self.memory, task, pose[b].numpy(), view, encoder, matcher, self.mode, self.transfer_fallback
         )
         self._anchors[b] = anchor
+        if self.produce_replay and int(self.memory.motion_length[anchor.entry]) < 2:
+            raise ValueError(
+                f"affordtraj_anchor (AffordDP replay): memory entry {anchor.entry} holds no demo motion. Rebuild "
+                "the memory with `affordtraj-build-memory --motion_dataset.repo_id=<the demos' dataset> "
+                "--motion_dataset.root=<its root>` (the dataset with every frame's observation.object_pose)."
+            )
         c_world = pose_apply(pose[b], torch.as_tensor(anchor.contact_in_object, dtype=torch.float32))
         logger.info(
             "affordtraj anchor: episode start env=%d task=%r entry=%d similarity=%.3f method=%s "

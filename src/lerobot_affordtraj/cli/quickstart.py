@@ -125,8 +125,9 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         from .build_memory import build_memory_from_dataset
 
         memory_data = LeRobotDataset(f"local/{name}_memory", root=f"{data}_memory")
+        demos = LeRobotDataset(f"local/{name}", root=data)
         memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
-                                           make_image_encoder("color_shape"))
+                                           make_image_encoder("color_shape"), motion_dataset=demos)
         save_memory(memory, memory_path)
     timings["memory_s"] = time.perf_counter() - t0
 
