@@ -53,6 +53,8 @@ CPU_STEPS = {task: 2400 for task in TASK_ORDER}
 #: Seed ranges. Final numbers: from `FINAL_EVAL_SEED`, never used for anything else (not for choosing steps,
 #: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...
 FINAL_EVAL_SEED = 200_000
+#: What `ManiSkillEnv` logs for a frame that reused the previous cloud (counted per cell).
+EMPTY_CLOUD_WARNING = "Reusing the previous frame's cloud"
 VALIDATION_SEED = 150_000
 
 
@@ -274,8 +276,8 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
 
     t0 = time.perf_counter()
     eval_dir = cell_dir / "eval"
-    run_logged(eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
-               cell_dir / "eval.log", echo=False)
+    eval_log = run_logged(eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
+                          cell_dir / "eval.log", echo=False)
     timings["eval_s"] = time.perf_counter() - t0
     info = json.loads((eval_dir / "eval_info.json").read_text())
     successes = [bool(s) for t in info["per_task"] for s in t["metrics"]["successes"]]
@@ -289,6 +291,8 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
         "per_seed": {str(settings.eval_seed + i): ok for i, ok in enumerate(successes)},
         "final_loss": losses[-1][1] if losses else None, "loss_curve": losses[:: max(len(losses) // 50, 1)],
         "timings_s": timings, "git_commit": git_commit(), "settings": asdict(settings),
+        # frames whose cloud came out empty and reused the previous one (ManiSkillEnv warns on each)
+        "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
         "demo_seeds": meta["demo_seeds"], "contact_label": meta.get("contact_label"),
         "policy_config": json.loads((checkpoint / "config.json").read_text()),
         "checkpoint": str(checkpoint), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),

@@ -10,8 +10,11 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-
 logger = logging.getLogger(__name__)
+
+
+class EmptyCloudError(ValueError):
+    """No point of a frame survives the filters (validity, workspace crop, segmentation): there is no cloud."""
 
 
 def farthest_point_sample(xyz: np.ndarray, n: int, start_index: int = 0) -> np.ndarray:
@@ -125,7 +128,7 @@ def prepare_point_cloud(
     idx = np.flatnonzero(keep)
     if idx.size == 0:
         trail = ", ".join(f"after {name}: {count}" for name, count in stages)
-        raise ValueError(
+        raise EmptyCloudError(
             f"prepare_point_cloud: no valid point left out of {m} ({trail}). Check the camera/depth input, "
             "the workspace box and the segmentation ids."
         )

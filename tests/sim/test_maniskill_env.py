@@ -276,3 +276,35 @@ def test_plugin_import_stays_light():
         "assert not heavy, heavy"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):
+    """An evaluation never dies on one frame whose points all leave the filters (here: a workspace box that
+    excludes everything after the first frame); demo recording (`empty_cloud="error"`) refuses it."""
+    import dataclasses
+    import logging
+
+    from lerobot_affordtraj.pointcloud import EmptyCloudError
+    from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
+
+    for mode in ("previous", "error"):
+        env = ManiSkillEnv("PushCube-v1", empty_cloud=mode)
+        try:
+            first, info = env.reset(seed=3)
+            assert info["empty_cloud_frames"] == 0
+            spec = env.task_spec
+            env.task_spec = dataclasses.replace(spec, workspace_min=(5.0, 5.0, 5.0), workspace_max=(6.0, 6.0, 6.0))
+            if mode == "error":
+                with pytest.raises(EmptyCloudError, match="no valid point left"):
+                    env.step(np.zeros(4, np.float32))
+                continue
+            with caplog.at_level(logging.WARNING):
+                frame, _, _, _, info = env.step(np.zeros(4, np.float32))
+            assert info["empty_cloud_frames"] == 1 and "Reusing the previous frame's cloud" in caplog.text
+            np.testing.assert_array_equal(frame["pointcloud"], first["pointcloud"])
+            assert frame["episode_step"][0] == 1  # the rest of the frame is this step's
+            env.task_spec = spec
+            env.reset(seed=4)
+            assert env._empty_cloud_frames == 0
+        finally:
+            env.close()

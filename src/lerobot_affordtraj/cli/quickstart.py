@@ -23,7 +23,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 
-from ..benchmark import parse_losses, run_logged, wilson_interval
+from ..benchmark import EMPTY_CLOUD_WARNING, parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
 
 logger = logging.getLogger(__name__)
@@ -156,7 +156,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         f"--eval.n_episodes={cfg.eval_episodes}", "--eval.batch_size=1", f"--seed={cfg.eval_seed}",
         f"--output_dir={eval_dir}",
     ]
-    run_logged(eval_cmd, run_dir / "eval.log")
+    eval_log = run_logged(eval_cmd, run_dir / "eval.log")
     timings["eval_s"] = time.perf_counter() - t0
     info = json.loads((eval_dir / "eval_info.json").read_text())
     successes = [bool(s) for task in info["per_task"] for s in task["metrics"]["successes"]]
@@ -171,6 +171,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         "eval_demo_seed_overlap": sorted(overlap), "final_loss": losses[-1][1] if losses else None,
         "timings_s": timings, "videos": info["overall"].get("video_paths", [])[:3], "plot": str(plot.resolve()),
         "checkpoint": str(ckpt.resolve()),
+        "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(

@@ -272,7 +272,7 @@ def generate_demos(
     max_attempts = max_attempts or 2 * num_demos
     report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
     step_cap, candidates = demo_candidates(task, num_demos, seed, max_attempts, root, report)
-    env = ManiSkillEnv(task, num_points=num_points, perception=True, max_episode_steps=step_cap)
+    env = ManiSkillEnv(task, num_points=num_points, perception=True, max_episode_steps=step_cap, empty_cloud="error")
     spec, camera = env.task_spec, env.perception_camera
     repo_id = repo_id or f"local/{task.split('-')[0].lower()}"
     dataset = LeRobotDataset.create(

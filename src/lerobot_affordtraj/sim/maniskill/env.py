@@ -10,11 +10,13 @@ so evaluate from 10_000 on (`lerobot-eval --seed=10000`; lerobot's default 1000 
 than 1000 demos).
 """
 
+import logging
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
+from ...pointcloud import EmptyCloudError
 from .observation import camera_rgb, maniskill_frame
 from .tasks import (
     FRAME_PIXELS,
@@ -23,6 +25,8 @@ from .tasks import (
     get_task_spec,
     perception_shapes,
 )
+
+logger = logging.getLogger(__name__)
 
 #: ManiSkill's control frequency (sim 100 Hz, control 20 Hz) for every task here.
 CONTROL_FREQ = 20
@@ -122,6 +126,9 @@ class ManiSkillEnv(gym.Env):
         control_mode: ManiSkill controller (None: the spec's).
         max_episode_steps: Step cap (None: the spec's); the episode truncates there.
         maniskill_kwargs: Extra keyword arguments for ManiSkill's `gym.make` (e.g. `render_backend`).
+        empty_cloud: What a step does when no point survives the cloud's filters (`EmptyCloudError`):
+            "previous" (evaluation: reuse the last cloud, warn, count it in `info["empty_cloud_frames"]`, so
+            an evaluation never dies on one frame) or "error" (demo recording: the demo fails).
 
     Observations: see `observation.maniskill_frame`. Actions: (A,) float32 within ManiSkill's action
     space for the control mode (`tasks.ACTION_NAMES`): A = 4 for pd_ee_delta_pos ([dx dy dz gripper]) and
@@ -144,7 +151,11 @@ class ManiSkillEnv(gym.Env):
         max_episode_steps: int | None = None,
         render_mode: str | None = "rgb_array",
         maniskill_kwargs: dict | None = None,
+        empty_cloud: str = "previous",
     ):
+        if empty_cloud not in ("previous", "error"):
+            raise ValueError(f"ManiSkillEnv: empty_cloud={empty_cloud!r}; use 'previous' or 'error'.")
+        self.empty_cloud = empty_cloud
         self.task_spec = get_task_spec(task)
         spec = self.task_spec
         if num_points < 1:
@@ -186,6 +197,8 @@ class ManiSkillEnv(gym.Env):
         self._raw_obs: dict | None = None
         self._first_object_pose: np.ndarray | None = None
         self._elapsed = 0
+        self._last_cloud: np.ndarray | None = None
+        self._empty_cloud_frames = 0
 
     @property
     def maniskill_env(self):
@@ -193,15 +206,23 @@ class ManiSkillEnv(gym.Env):
         return self._env.unwrapped
 
     def _frame(self) -> dict[str, Any]:
-        return maniskill_frame(
-            self._raw_obs,
-            self._env,
-            self.task_spec,
-            num_points=self.num_points,
-            first_object_pose=self._first_object_pose,
-            episode_step=self._elapsed,
-            perception_camera=self.perception_camera,
-        )
+        kwargs = {"num_points": self.num_points, "first_object_pose": self._first_object_pose,
+                  "episode_step": self._elapsed, "perception_camera": self.perception_camera}
+        try:
+            frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, **kwargs)
+        except EmptyCloudError as err:
+            if self.empty_cloud == "error" or self._last_cloud is None:
+                raise
+            self._empty_cloud_frames += 1
+            tcp = self.maniskill_env.agent.tcp.pose.p.reshape(-1).tolist()
+            logger.warning(
+                "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this episode; "
+                "TCP at [%s]).", self.task, self._elapsed, err, self._empty_cloud_frames,
+                ", ".join(f"{v:.3f}" for v in tcp),
+            )
+            frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, cloud=self._last_cloud, **kwargs)
+        self._last_cloud = frame["pointcloud"]
+        return frame
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -210,9 +231,10 @@ class ManiSkillEnv(gym.Env):
         self._raw_obs, _ = self._env.reset(seed=None if seed is None else int(seed), options=ms_options)
         self._elapsed = 0
         self._first_object_pose = None
+        self._last_cloud, self._empty_cloud_frames = None, 0
         frame = self._frame()
         self._first_object_pose = frame["object_pose"].copy()
-        return frame, {"is_success": False, "elapsed_steps": 0}
+        return frame, {"is_success": False, "elapsed_steps": 0, "empty_cloud_frames": 0}
 
     def step(self, action):
         if self._raw_obs is None:
@@ -226,12 +248,13 @@ class ManiSkillEnv(gym.Env):
         self._raw_obs, reward, terminated, truncated, ms_info = self._env.step(action[None])
         self._elapsed += 1
         success = bool(np.asarray(ms_info["success"]).reshape(-1)[0])
-        info = {"is_success": success, "elapsed_steps": self._elapsed}
         terminated = success or bool(np.asarray(terminated).reshape(-1)[0])
         truncated = (not terminated) and (
             self._elapsed >= self._max_episode_steps or bool(np.asarray(truncated).reshape(-1)[0])
         )
-        return self._frame(), float(np.asarray(reward).reshape(-1)[0]), terminated, truncated, info
+        frame = self._frame()
+        info = {"is_success": success, "elapsed_steps": self._elapsed, "empty_cloud_frames": self._empty_cloud_frames}
+        return frame, float(np.asarray(reward).reshape(-1)[0]), terminated, truncated, info
 
     def render(self) -> np.ndarray:
         """(H, W, 3) uint8 image of the render camera at the last observation."""

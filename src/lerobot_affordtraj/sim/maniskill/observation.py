@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ...pointcloud import prepare_point_cloud
+from ...pointcloud import EmptyCloudError, prepare_point_cloud
 from .tasks import (
     FRAME_EPISODE_STEP,
     FRAME_OBJECT_CENTER,
@@ -175,6 +175,7 @@ def maniskill_frame(
     first_object_pose: np.ndarray | None = None,
     episode_step: int | None = None,
     perception_camera: str | None = None,
+    cloud: np.ndarray | None = None,
 ) -> dict[str, Any]:
     """Processed frame of one ManiSkill3 observation (obs_mode="pointcloud", one CPU env).
 
@@ -187,6 +188,7 @@ def maniskill_frame(
             single-object task. None at the first frame: the current pose is used.
         episode_step: Elapsed control steps; None reads `env.unwrapped.elapsed_steps`.
         perception_camera: Also return this camera's RGB-D images (see `camera_images`).
+        cloud: Use this (N, 6) cloud instead of making one (an env reusing its last cloud).
     Returns:
         `pointcloud` (N, 6) [x y z r g b] (world metres, rgb in [0, 1]); `agent_pos` (S,) (`spec.state_names`);
         `object_pose` (7,), `target_pose` (7,) [x y z qw qx qy qz], qw >= 0; `object_center` (3,) (the
@@ -194,6 +196,7 @@ def maniskill_frame(
         float32. With `perception_camera=cam`: `pixels` {cam: (H, W, 3) uint8}, `<cam>_depth` (H, W),
         `<cam>_segmentation` (H, W), `<cam>_intrinsics` (3, 3), `<cam>_cam_to_world` (4, 4).
     Raises:
+        EmptyCloudError: no kept pixel, or no point left after the workspace crop.
         ValueError: on a non point-cloud observation, wrong batch sizes, or a single-object task past its
             first frame without `first_object_pose`.
     """
@@ -211,22 +214,25 @@ def maniskill_frame(
     # Select the kept actors first (a cheap integer test) so the float work runs on thousands of points,
     # not on every pixel; prepare_point_cloud applies the same filters again, so the result is unchanged.
     rows = np.flatnonzero(np.isin(seg, keep_ids) & (xyzw[:, 3] > 0.5))
-    if rows.size == 0:
-        raise ValueError(
+    if cloud is not None:  # the caller's (an env reusing its previous cloud after an empty frame)
+        pass
+    elif rows.size == 0:
+        raise EmptyCloudError(
             f"maniskill_frame: no camera pixel shows the segmentation ids {keep_ids} of {spec.cloud_actors} "
             "and the gripper; check the cameras and the spec's `cloud_actors`."
         )
-    cloud = prepare_point_cloud(
-        xyzw[rows, :3],
-        to_numpy(pcd["rgb"], 2, "pointcloud/rgb")[rows],
-        num_points,
-        workspace_min=spec.workspace_min,
-        workspace_max=spec.workspace_max,
-        segmentation=seg[rows],
-        keep_segmentation_ids=keep_ids,
-        # The manipulated object is small next to the goal region and the gripper: reserve it points.
-        segment_quota={source_segmentation_id(env, spec): int(num_points * SOURCE_POINT_FRACTION)},
-    )
+    else:
+        cloud = prepare_point_cloud(
+            xyzw[rows, :3],
+            to_numpy(pcd["rgb"], 2, "pointcloud/rgb")[rows],
+            num_points,
+            workspace_min=spec.workspace_min,
+            workspace_max=spec.workspace_max,
+            segmentation=seg[rows],
+            keep_segmentation_ids=keep_ids,
+            # The manipulated object is small next to the goal region and the gripper: reserve it points.
+            segment_quota={source_segmentation_id(env, spec): int(num_points * SOURCE_POINT_FRACTION)},
+        )
     object_pose = actor_pose(env, spec.source_actor)
     if spec.target_actor is not None:
         target_pose = actor_pose(env, spec.target_actor)
