@@ -25,13 +25,13 @@ from pathlib import Path
 import draccus
 import numpy as np
 import torch
-from tqdm import tqdm
 
 from ..affordance.anchor import memory_entry_from_view, rgbd_view
 from ..affordance.image_encoders import make_image_encoder
 from ..affordance.memory import AffordanceMemory, save_memory
 from ..affordance.se3 import pose_compose, pose_inverse
 from ..constants import OBS_CONTACT_POINT, OBS_OBJECT_POSE
+from ..progress import progress
 
 logger = logging.getLogger(__name__)
 
@@ -100,7 +100,7 @@ def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, enc
         )
     memory = AffordanceMemory()
     episodes = range(dataset.meta.total_episodes) if episodes is None else episodes
-    for ep in tqdm(list(episodes), desc="affordance memory", unit="episode"):
+    for ep in progress(list(episodes), desc="affordance memory", unit="episode"):
         item = dataset[int(dataset.meta.episodes[int(ep)]["dataset_from_index"])]
         view = rgbd_view(item, camera, 0, target_segmentation_ids, need_depth=False)
         entry = memory_entry_from_view(

@@ -19,11 +19,20 @@ from pathlib import Path
 
 import draccus
 import torch
-from tqdm import tqdm
 
 from ..constants import OBS_OBJECT_POSE, OBS_STATE, OBS_TARGET_POSE
-from ..pose_eval import FRAME_SETS, PREDICTORS, TRIVIAL, beats_trivial, episode_errors, per_step_curves, \
-    perturb_history, read_episodes, summarize
+from ..pose_eval import (
+    FRAME_SETS,
+    PREDICTORS,
+    TRIVIAL,
+    beats_trivial,
+    episode_errors,
+    per_step_curves,
+    perturb_history,
+    read_episodes,
+    summarize,
+)
+from ..progress import progress
 
 logger = logging.getLogger(__name__)
 
@@ -182,7 +191,7 @@ def run(cfg: EvalPoseConfig) -> dict:
     for name, (mm, deg) in runs.items():
         rng = torch.Generator().manual_seed(cfg.noise_seed)
         errors = []
-        for episode in tqdm(episodes, desc=f"pose eval, {name} history", unit="episode"):
+        for episode in progress(episodes, desc=f"pose eval, {name} history", unit="episode"):
             seen = perturb_history(episode.object_pose, mm, deg, rng) if (mm or deg) else None
             errors.append(episode_errors(episode, predictor.horizon, predictor, seen, cfg.moving_mm))
         results[name] = summarize(errors, predictor.horizon, cfg.bootstrap, cfg.noise_seed)

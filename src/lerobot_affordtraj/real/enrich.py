@@ -38,8 +38,8 @@ from ..constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
-    OBS_OBJECT_CENTER,
     OBS_INITIAL_OBJECT_POSE,
+    OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
@@ -48,6 +48,7 @@ from ..constants import (
     CameraKeys,
 )
 from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
+from ..progress import progress
 from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
 
 logger = logging.getLogger(__name__)
@@ -154,7 +155,6 @@ def enrich_dataset(
 ) -> EnrichReport:
     """Write `<out_root>` and `<out_root>_memory` from the recorded dataset (module docstring)."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from tqdm import tqdm
 
     from ..perception import ObjectLostError
 
@@ -197,7 +197,7 @@ def enrich_dataset(
     obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)
     report, t0 = EnrichReport(episodes=src.meta.total_episodes), time.perf_counter()
     episode_index = np.asarray(src.hf_dataset["episode_index"])
-    for ep in tqdm(range(src.meta.total_episodes), desc="affordtraj-enrich", unit="episode"):
+    for ep in progress(range(src.meta.total_episodes), desc="affordtraj-enrich", unit="episode"):
         rows = np.flatnonzero(episode_index == ep)
         obj.reset()
         if target is not None:

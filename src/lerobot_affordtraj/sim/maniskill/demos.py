@@ -57,6 +57,7 @@ from ...constants import (
     CameraKeys,
 )
 from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
+from ...progress import progress
 
 logger = logging.getLogger(__name__)
 
@@ -258,7 +259,6 @@ def generate_demos(
     Failed seeds are reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
-    from tqdm import tqdm
 
     from .env import ManiSkillEnv
 
@@ -292,7 +292,7 @@ def generate_demos(
         use_videos=False,
     )
     keys = CameraKeys(camera)
-    with tqdm(total=num_demos, desc=f"{task} demos", unit="demo") as bar:
+    with progress(total=num_demos, desc=f"{task} demos", unit="demo") as bar:
         for s, solution, max_steps in candidates:
             if report.succeeded >= num_demos:
                 break
