@@ -209,3 +209,18 @@ def test_rgbd_view_reads_lerobot_millimetre_depth_as_metres():
         np.testing.assert_allclose(view.depth, metres.depth, atol=5e-4)
     with pytest.raises(ValueError, match="observation.images.top_depth.*millimetres"):
         rgbd_view(obs, "top", 0, [SEG_BOX])
+
+
+@pytest.mark.parametrize("episodes, match", [([], "selection is empty"), ([0, 7], r"episodes \[7\] are out of range.*0\.\.2")])
+def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, match):
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+
+    from lerobot_affordtraj.affordance.image_encoders import ColorShapeEncoder
+    from lerobot_affordtraj.cli.build_memory import build_memory_from_dataset
+
+    data = LeRobotDataset(camera_dataset.repo_id, root=camera_dataset.root)
+    with pytest.raises(ValueError, match=match):
+        build_memory_from_dataset(data, "top", [SEG_BOX], ColorShapeEncoder(), episodes=episodes)
+    # the object `make_synthetic_dataset` returns was written, never reloaded: no episode index yet
+    with pytest.raises(ValueError, match="reload it with LeRobotDataset"):
+        build_memory_from_dataset(camera_dataset, "top", [SEG_BOX], ColorShapeEncoder())

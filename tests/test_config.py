@@ -40,6 +40,14 @@ def test_small_preset_fills_only_unset_fields():
         ({"horizon": 10}, "multiple of 2 \\*\\* \\(len\\(down_dims\\) - 1\\)"),
         ({"n_action_steps": 16}, "`n_action_steps`"),
         ({"num_inference_steps": 0}, "`num_inference_steps`"),
+        ({"trajectory_num_heads": 0}, "`trajectory_num_heads` must be >= 1"),
+        ({"anchor_matcher": "sift"}, "`anchor_matcher` must be one of"),
+        ({"anchor_image_encoder": "resnet"}, "`anchor_image_encoder` must be one of"),
+        ({"anchor_image_encoder": "clip"}, "needs `anchor_image_encoder_path`"),
+        ({"anchor_matcher": "dinov2"}, "needs `anchor_matcher_path`"),
+        ({"anchor_mode": "oracle"}, "`anchor_mode`"),
+        ({"anchor_transfer_fallback": "skip"}, "`anchor_transfer_fallback`"),
+        ({"affordance_memory_path": "m.safetensors"}, "needs `anchor_camera`.*anchor_camera=base_camera"),
     ],
 )
 def test_bad_config_values_raise(kwargs, match):

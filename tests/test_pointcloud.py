@@ -82,6 +82,10 @@ def test_bad_arguments():
         prepare_point_cloud(xyz, rgb, 8, keep_segmentation_ids=[1])
     with pytest.raises(ValueError, match="give both"):
         prepare_point_cloud(xyz, rgb, 8, workspace_min=(0, 0, 0))
+    with pytest.raises(ValueError, match="num_points=0 must be >= 1"):
+        prepare_point_cloud(xyz, rgb, 0)
+    with pytest.raises(ValueError, match=r"float `rgb` must lie in \[0, 1\].*uint8"):
+        prepare_point_cloud(xyz, np.full((50, 3), 200.0), 8)
 
 
 def test_deterministic():

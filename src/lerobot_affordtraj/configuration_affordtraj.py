@@ -7,6 +7,8 @@ from lerobot.configs.types import PolicyFeature
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from .constants import (
+    IMAGE_ENCODERS,
+    MATCHERS,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_INITIAL_OBJECT_POSE,
@@ -408,6 +410,24 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(
                 f"`horizon` ({self.horizon}) must be at least n_obs_steps + action_drop_n_last_frames (when the "
                 f"sampler keeps those frames) and n_obs_steps + affordance_horizon (pose model): {needed}."
+            )
+        for name in ("trajectory_d_model", "trajectory_num_layers", "trajectory_num_heads", "trajectory_ff_dim"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"`{name}` must be >= 1, got {getattr(self, name)}.")
+        if self.anchor_image_encoder not in IMAGE_ENCODERS:
+            raise ValueError(f"`anchor_image_encoder` must be one of {IMAGE_ENCODERS}, got {self.anchor_image_encoder!r}.")
+        if self.anchor_matcher not in MATCHERS:
+            raise ValueError(f"`anchor_matcher` must be one of {MATCHERS}, got {self.anchor_matcher!r}.")
+        if self.anchor_image_encoder == "clip" and not self.anchor_image_encoder_path:
+            raise ValueError("`anchor_image_encoder='clip'` needs `anchor_image_encoder_path` (a local CLIP directory).")
+        if self.anchor_mode == "perception" and self.anchor_matcher == "dinov2" and not self.anchor_matcher_path:
+            raise ValueError("`anchor_matcher='dinov2'` needs `anchor_matcher_path` (a local DINOv2 directory).")
+        uses_anchor = OBS_CONTACT_POINT in (self.conditioning_spec.static_key, self.conditioning_spec.anchor_key)
+        if uses_anchor and self.affordance_memory_path and self.anchor_mode == "perception" and not self.anchor_camera:
+            raise ValueError(
+                "an affordance memory in anchor_mode='perception' needs `anchor_camera` (the RGB-D camera whose "
+                "view is matched against the memory), e.g. --policy.anchor_camera=base_camera; or use "
+                "--policy.anchor_mode=privileged in simulation."
             )
         if self.trajectory_d_model % self.trajectory_num_heads != 0:
             raise ValueError("`trajectory_d_model` must be divisible by `trajectory_num_heads`.")

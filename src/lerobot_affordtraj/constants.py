@@ -43,6 +43,11 @@ OBS_EPISODE_STEP = "observation.episode_step"
 
 ACTION = ACTION
 
+#: Retrieval image encoders (`affordance.image_encoders.make_image_encoder`).
+IMAGE_ENCODERS = ("color_shape", "clip")
+#: Contact-transfer correspondence matchers (`affordance.transfer.make_matcher`).
+MATCHERS = ("sift_ransac", "dinov2")
+
 POSE_DIM = 7
 #: Names of the 7 pose entries (dataset feature names).
 POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]

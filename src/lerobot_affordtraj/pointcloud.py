@@ -84,6 +84,8 @@ def prepare_point_cloud(
     Raises:
         ValueError: on wrong shapes, or when no valid point remains (naming which filter removed them).
     """
+    if int(num_points) < 1:
+        raise ValueError(f"prepare_point_cloud: num_points={num_points} must be >= 1.")
     xyz = np.asarray(xyz, dtype=np.float32)
     if xyz.shape[-1] != 3:
         raise ValueError("prepare_point_cloud: `xyz` must have a last dimension of 3.")
@@ -98,6 +100,11 @@ def prepare_point_cloud(
         colours = rgb.reshape(-1, 3).astype(np.float32)
         if np.issubdtype(rgb.dtype, np.integer):
             colours /= 255.0
+        elif colours.size and (np.nanmin(colours) < 0.0 or np.nanmax(colours) > 1.0):
+            raise ValueError(
+                f"prepare_point_cloud: float `rgb` must lie in [0, 1], got [{np.nanmin(colours):.3g}, "
+                f"{np.nanmax(colours):.3g}]: pass 0..255 colours as uint8 (or divide them by 255)."
+            )
     keep = np.isfinite(xyz).all(axis=1) & np.isfinite(colours).all(axis=1)
     stages = [("non-finite values", int(keep.sum()))]
     if valid_mask is not None:

@@ -16,6 +16,8 @@ import cv2
 import numpy as np
 import torch
 
+from ..constants import IMAGE_ENCODERS
+
 
 class ImageEncoder(Protocol):
     name: str
@@ -112,4 +114,4 @@ def make_image_encoder(name: str, model_dir: str | Path | None = None, device: s
         if model_dir is None:
             raise ValueError("The 'clip' image encoder needs `model_dir`, a local CLIP checkpoint directory.")
         return CLIPImageEncoder(model_dir, device)
-    raise ValueError(f"Unknown image encoder {name!r}: use 'color_shape' or 'clip'.")
+    raise ValueError(f"Unknown image encoder {name!r}: use one of {IMAGE_ENCODERS}.")

@@ -14,6 +14,8 @@ import cv2
 import numpy as np
 import torch
 
+from ..constants import MATCHERS
+
 
 @dataclass(frozen=True)
 class CropBox:
@@ -183,4 +185,4 @@ def make_matcher(name: str, model_dir: str | Path | None = None, device: str = "
         if model_dir is None:
             raise ValueError("The 'dinov2' matcher needs `model_dir`, a local DINOv2 checkpoint directory.")
         return DinoV2Matcher(model_dir, device)
-    raise ValueError(f"Unknown matcher {name!r}: use 'sift_ransac' or 'dinov2'.")
+    raise ValueError(f"Unknown matcher {name!r}: use one of {MATCHERS}.")

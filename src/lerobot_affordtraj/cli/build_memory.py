@@ -92,6 +92,19 @@ def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, enc
     for key in (OBS_CONTACT_POINT, OBS_OBJECT_POSE):
         if key not in dataset.meta.features:
             raise ValueError(f"the dataset has no '{key}' feature: the memory needs contact labels and object poses.")
+    for name, ds in (("dataset", dataset), ("motion dataset", motion_dataset)):
+        if ds is not None and ds.meta.episodes is None:
+            raise ValueError(
+                f"the {name} has no episode index (a dataset object just written with `create` / `finalize`): "
+                "reload it with LeRobotDataset(repo_id, root=...) first."
+            )
+    total = dataset.meta.total_episodes
+    episodes = list(range(total)) if episodes is None else [int(e) for e in episodes]
+    if not episodes:
+        raise ValueError("the episode selection is empty: a memory needs at least one demonstration episode.")
+    outside = [e for e in episodes if not 0 <= e < total]
+    if outside:
+        raise ValueError(f"episodes {outside} are out of range: the dataset has episodes 0..{total - 1}.")
     motion_dataset = dataset if motion_dataset is None else motion_dataset
     if motion_dataset.meta.total_episodes != dataset.meta.total_episodes:
         raise ValueError(
@@ -99,8 +112,7 @@ def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, enc
             f"{dataset.meta.total_episodes}: pass the demos' own dataset (episode i of one is episode i of the other)."
         )
     memory = AffordanceMemory()
-    episodes = range(dataset.meta.total_episodes) if episodes is None else episodes
-    for ep in progress(list(episodes), desc="affordance memory", unit="episode"):
+    for ep in progress(episodes, desc="affordance memory", unit="episode"):
         item = dataset[int(dataset.meta.episodes[int(ep)]["dataset_from_index"])]
         view = rgbd_view(item, camera, 0, target_segmentation_ids, need_depth=False)
         entry = memory_entry_from_view(
@@ -112,9 +124,16 @@ def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, enc
 
 @draccus.wrap()
 def main(cfg: BuildMemoryConfig) -> None:
+    logging.basicConfig(level=logging.INFO)
+    try:
+        run(cfg)
+    except (ValueError, FileExistsError, FileNotFoundError) as err:
+        raise SystemExit(f"affordtraj-build-memory: {err}") from None
+
+
+def run(cfg: BuildMemoryConfig) -> None:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    logging.basicConfig(level=logging.INFO)
     output = Path(cfg.output)
     if output.exists() and not cfg.overwrite:
         raise FileExistsError(f"{output} exists; pass --overwrite=true to replace it.")
