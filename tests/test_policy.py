@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
-from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_POINTCLOUD
+from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_POINTCLOUD, OBS_STATE
 
 from helpers import frame_observation, make_tiny_policy, training_batch
 
@@ -104,6 +104,23 @@ def test_wrong_point_cloud_shape_names_key_and_fix(synthetic_dataset):
     obs[OBS_POINTCLOUD] = obs[OBS_POINTCLOUD][:50]
     with pytest.raises(ValueError, match=r"'observation\.pointcloud' has shape \(1, 50, 6\), expected \(B, 64, 6\)"):
         policy.select_action(pre(obs))
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (lambda b: b.update({OBS_STATE: b[OBS_STATE][..., :2]}), r"'observation\.state' has shape \(1, 2\).*4-value state"),
+        (lambda b: b.update({OBS_STATE: b[OBS_STATE].double()}), r"'observation\.state' is torch\.float64.*float32"),
+        (lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD].expand(2, -1, -1)}), "disagree on the batch size"),
+        (lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD][..., :3]}), r"'observation\.pointcloud' has shape \(1, 64, 3\)"),
+    ],
+)
+def test_bad_inference_inputs_name_the_key(synthetic_dataset, change, match):
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    batch = pre(frame_observation(synthetic_dataset, 0))
+    change(batch)
+    with pytest.raises(ValueError, match=match):
+        policy.select_action(batch)
 
 
 def test_missing_input_at_inference_names_key(synthetic_dataset):

@@ -137,7 +137,12 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
     """
     lead = 2 if time_dim else 1
     lead_text = "(B, n_obs_steps, " if time_dim else "(B, "
-    for key, expected in config.required_inputs(training=time_dim).items():
+    required = config.required_inputs(training=time_dim)
+    state_ft = (config.input_features or {}).get(OBS_STATE)
+    if state_ft is not None:
+        required[OBS_STATE] = tuple(state_ft.shape)
+    batch_sizes = {}
+    for key, expected in required.items():
         if key not in batch:
             raise ValueError(
                 f"The `affordtraj` policy (conditioning={config.conditioning!r}) needs '{key}' in its input, "
@@ -145,6 +150,12 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
                 "preprocessor (make_pre_post_processors) on observations that include it."
             )
         value = batch[key]
+        if not torch.is_tensor(value) or value.dtype != torch.float32:
+            got = value.dtype if torch.is_tensor(value) else type(value).__name__
+            raise ValueError(
+                f"'{key}' is {got}; the policy computes in float32: pass float32 tensors (e.g. `.float()`), as "
+                "the policy's preprocessor does for dataset and env observations."
+            )
         shape = tuple(value.shape)
         ok = len(shape) == lead + len(expected) and all(
             e is None or s == e for s, e in zip(shape[lead:], expected, strict=True)
@@ -157,7 +168,10 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
                 if key == OBS_POINTCLOUD
                 else ""
             )
+            if key == OBS_STATE and state_ft is not None:
+                hint = f" The policy was configured with the dataset's {state_ft.shape[0]}-value state."
             raise ValueError(f"'{key}' has shape {shape}, expected {want}.{hint}")
+        batch_sizes[key] = shape[0]
         if not torch.isfinite(value).all():
             bad = int((~torch.isfinite(value)).sum())
             hint = (
@@ -167,6 +181,8 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
                 else " Fix the sensor/perception step that produces it."
             )
             raise ValueError(f"'{key}' contains {bad} NaN/inf values.{hint}")
+    if len(set(batch_sizes.values())) > 1:
+        raise ValueError(f"the inputs disagree on the batch size: {batch_sizes}; every key needs the same B.")
 
 
 class AffordTrajModel(nn.Module):
