@@ -44,7 +44,10 @@ def test_masks_follow_episode_ends(synthetic_dataset):
 
 
 def test_action_loss_ignores_dropped_samples_and_pose_loss_uses_them(synthetic_dataset):
-    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    # "sample" prediction: the action loss compares with the actions themselves, so a change of the kept
+    # samples' actions shows plainly (with "epsilon" it only moves the noisy input, by chance little).
+    torch.manual_seed(0)
+    policy, pre, _ = make_tiny_policy(synthetic_dataset, prediction_type="sample")
     batch = pre(training_batch(synthetic_dataset, policy, indices=INDICES))
     dropped = torch.tensor([_frame(i) >= LENGTH - 7 for i in INDICES])
     pose_model = policy.model.pose_model
@@ -69,8 +72,8 @@ def test_action_loss_ignores_dropped_samples_and_pose_loss_uses_them(synthetic_d
 
     moved = dict(batch)
     moved[OBS_OBJECT_POSE_TRAJECTORY] = batch[OBS_OBJECT_POSE_TRAJECTORY].clone()
-    moved[OBS_OBJECT_POSE_TRAJECTORY][3, -1, 0, 0] += 0.1  # frame 20, k = 1
-    assert losses(moved)["pose_loss"] != pytest.approx(base["pose_loss"], rel=1e-4)
+    moved[OBS_OBJECT_POSE_TRAJECTORY][3, -1, :3, :3] += 1.0  # frame 20, k = 1..3 (frames 21-23)
+    assert losses(moved)["pose_loss"] != pytest.approx(base["pose_loss"], rel=1e-3)
     # ... but a future past the end (frame 23, k = 1 is frame 24) does not.
     padded = dict(batch)
     padded[OBS_OBJECT_POSE_TRAJECTORY] = batch[OBS_OBJECT_POSE_TRAJECTORY].clone()

@@ -208,8 +208,9 @@ class UR7eRig:
             "receive_frequency": 125.0,  # light on the shared CPUs
             "max_joint_velocity": STEP * FPS,
             "joint_upper": upper,
-            "state_timeout_s": 1.0,  # a busy CPU must not look like a stalled controller
-            "cycle_deadline_s": 1.0,
+            # A busy CPU (CI beside a training run) must not look like a stalled controller.
+            "state_timeout_s": 10.0,
+            "cycle_deadline_s": 10.0,
             "cameras": {"front": camera},
             "camera_records_root": None if records_root is None else str(records_root),
         }

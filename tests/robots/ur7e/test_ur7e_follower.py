@@ -109,9 +109,11 @@ def make_robot(tmp_path, fake_ur, gripper_server, control):
             "gripper_port": gripper_server.port,
             "calibration_dir": tmp_path,
             "receive_frequency": 125.0,  # light on the shared CPUs
-            "state_timeout_s": 1.0,
-            "cycle_deadline_s": 1.0,
-            "gripper_timeout_s": 0.5,
+            # Generous limits: a loaded machine (CI beside a training run) takes over 1 s for one cycle.
+            # The tests of each limit set their own small value and provoke it.
+            "state_timeout_s": 10.0,
+            "cycle_deadline_s": 10.0,
+            "gripper_timeout_s": 10.0,
         }
         kwargs.update(overrides)
         cfg = AffordTrajUR7eConfig(**kwargs)
