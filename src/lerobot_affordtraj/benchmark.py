@@ -373,8 +373,10 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
         if m in PAPER_RESULTS:
             vals = [PAPER_RESULTS[m].get(t) for t in tasks]
             cells = [f"{v[0]:.1f} ± {v[1]:.1f}" if v else "—" for v in vals]
-            avg = np.mean([PAPER_RESULTS[m][t][0] for t in TASK_ORDER])
-            lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg:.1f} (6 tasks) |")
+            shown = np.mean([v[0] for v in vals if v])
+            full = np.mean([PAPER_RESULTS[m][t][0] for t in TASK_ORDER])
+            avg = f"{shown:.1f}" + ("" if len(tasks) == len(TASK_ORDER) else f" (all 6 tasks: {full:.1f})")
+            lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg} |")
     legend = ("Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's `eval_seed`; "
               "several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials.")
     lines += ["", legend, ""]
