@@ -60,11 +60,24 @@ VALIDATION_SEED = 150_000
 
 @dataclass
 class BenchmarkSettings:
-    """Everything a cell's result depends on besides the code (the git commit is recorded next to it)."""
+    """Everything a cell's result depends on besides the code (the git commit is recorded next to it).
 
-    num_demos: int | None = None  # None: the paper's count per task
-    steps: int | None = None  # None: CPU_STEPS[task]
-    eval_episodes: int | None = None  # None: CPU_EVAL_EPISODES / DEFAULT_EVAL_EPISODES
+    Args:
+        num_demos: Demonstrations per task; None: the paper's (30; 50 for Peg and Plug).
+        steps: Training steps; None: the CPU protocol's per task (`CPU_STEPS`).
+        eval_episodes: Evaluation episodes per cell; None: 50 (30 for Peg and Plug).
+        eval_seed: First evaluation seed (episode i uses eval_seed + i). The default is the final range,
+            used for nothing else; choose steps on `VALIDATION_SEED` instead.
+        preset: Policy preset, "small" (CPU) or "paper".
+        batch_size: Training batch size.
+        num_workers: Data-loader workers (0 on a 2-core machine).
+        eval_batch_size: `lerobot-eval --eval.batch_size` (parallel envs).
+        anchor_mode: "perception" (RGB-D retrieval and transfer at evaluation) or "privileged".
+    """
+
+    num_demos: int | None = None
+    steps: int | None = None
+    eval_episodes: int | None = None
     eval_seed: int = FINAL_EVAL_SEED
     preset: str = "small"
     batch_size: int = 32

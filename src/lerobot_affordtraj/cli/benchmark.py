@@ -13,49 +13,34 @@ See `lerobot_affordtraj.benchmark` for the protocol constants (seed ranges, step
 
 import logging
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import draccus
 
-from ..benchmark import FINAL_EVAL_SEED, BenchmarkSettings, load_records, report, run_benchmark
+from ..benchmark import BenchmarkSettings, load_records, report, run_benchmark
 
 
 @dataclass
-class BenchmarkConfig:
-    """Args:
-    tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1, PlugCharger-v1,
-        PushCube-v1, PokeCube-v1).
-    methods: Comma-separated methods, `--policy.conditioning` values: dp3, center, contact, traj, spot, full.
-    train_seeds: Comma-separated training seeds (`lerobot-train --seed`).
-    num_demos: Demonstrations per task; default the paper's (30; 50 for Peg and Plug).
-    steps: Training steps; default the CPU protocol's per task (`benchmark.CPU_STEPS`).
-    eval_episodes: Evaluation episodes per cell; default 50 (30 for Peg and Plug).
-    eval_seed: First evaluation seed (episode i uses eval_seed + i). The default is the final range, used for
-        nothing else; choose steps on `benchmark.VALIDATION_SEED` instead.
-    preset: Policy preset, "small" (CPU) or "paper".
-    batch_size: Training batch size.
-    num_workers: Data-loader workers (0 on a 2-core machine).
-    eval_batch_size: `lerobot-eval --eval.batch_size` (parallel envs).
-    anchor_mode: "perception" (RGB-D retrieval and transfer at evaluation) or "privileged".
-    output_dir: Demos, cells (checkpoints, logs, eval videos) go here.
-    results: The JSON-lines file of finished cells (default `<output_dir>/results.jsonl`).
-    report: Render the report from `--results` instead of running cells.
-    report_dir: Where `--report` writes `benchmark.md` and `benchmark.png` (default the results' folder).
+class BenchmarkConfig(BenchmarkSettings):
+    """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
+    batch_size, num_workers, eval_batch_size, anchor_mode) and which cells, where, and the report.
+
+    Args:
+        tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,
+            PlugCharger-v1, PushCube-v1, PokeCube-v1).
+        methods: Comma-separated methods, `--policy.conditioning` values: dp3, center, contact, traj, spot,
+            afforddp, full.
+        train_seeds: Comma-separated training seeds (`lerobot-train --seed`).
+        output_dir: Demos, cells (checkpoints, logs, eval videos) go here.
+        results: The JSON-lines file of finished cells (default `<output_dir>/results.jsonl`).
+        report: Render the report from `--results` instead of running cells.
+        report_dir: Where `--report` writes `benchmark.md` and `benchmark.png` (default the results' folder).
     """
 
     tasks: str = "PushCube-v1"
     methods: str = "dp3,full"
     train_seeds: str = "0"
-    num_demos: int | None = None
-    steps: int | None = None
-    eval_episodes: int | None = None
-    eval_seed: int = FINAL_EVAL_SEED
-    preset: str = "small"
-    batch_size: int = 32
-    num_workers: int = 0
-    eval_batch_size: int = 1
-    anchor_mode: str = "perception"
     output_dir: str = "outputs/benchmark"
     results: str | None = None
     report: bool = False
@@ -80,11 +65,7 @@ def run(cfg: BenchmarkConfig) -> None:
         seeds = [int(s) for s in _split(cfg.train_seeds, "train_seeds")]
     except ValueError as err:
         raise ValueError(f"--train_seeds must be comma-separated integers, got {cfg.train_seeds!r}.") from err
-    settings = BenchmarkSettings(
-        num_demos=cfg.num_demos, steps=cfg.steps, eval_episodes=cfg.eval_episodes, eval_seed=cfg.eval_seed,
-        preset=cfg.preset, batch_size=cfg.batch_size, num_workers=cfg.num_workers,
-        eval_batch_size=cfg.eval_batch_size, anchor_mode=cfg.anchor_mode,
-    )
+    settings = BenchmarkSettings(**{f.name: getattr(cfg, f.name) for f in fields(BenchmarkSettings)})
     run_benchmark(_split(cfg.tasks, "tasks"), _split(cfg.methods, "methods"), seeds, settings,
                   Path(cfg.output_dir), results)
     print(f"results: {results.resolve()} (render with --report)")
