@@ -191,9 +191,12 @@ def task_name(task: str) -> str:
     return task.split("-")[0].lower()
 
 
-def ensure_demos(task: str, demos_root: Path, num_demos: int) -> tuple[Path, Path, dict]:
+def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0) -> tuple[Path, Path, dict]:
     """The task's demo dataset and memory file, generated once (a partial directory from an interrupted
-    generation, i.e. one without `meta/affordtraj_demos.json`, is removed and regenerated)."""
+    generation, i.e. one without `meta/affordtraj_demos.json`, is removed and regenerated).
+
+    Returns (dataset root, memory file, the dataset's `affordtraj_demos.json`); the quickstart uses it too.
+    """
     from .sim.maniskill.demos import generate_demos
 
     data = demos_root / task_name(task)
@@ -212,7 +215,7 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int) -> tuple[Path, Pat
                 logger.warning("removing %s (an interrupted demo generation)", path)
                 shutil.rmtree(path)
         demos_root.mkdir(parents=True, exist_ok=True)
-        report = generate_demos(task, data, num_demos, 0)
+        report = generate_demos(task, data, num_demos, demo_seed)
         print(f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
               f"{report.failed_seeds})", flush=True)
         meta = json.loads(meta_path.read_text())
@@ -325,8 +328,7 @@ def run_benchmark(tasks: list[str], methods: list[str], seeds: list[int], settin
     for method in methods:
         if method not in CONDITIONING_MODES:
             raise ValueError(f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}.")
-    done = [r for r in load_records(results)]
-    keys = [{k: r.get(k) for k in cell_key(tasks[0], methods[0], 0, settings)} for r in done]
+    keys = [{k: r.get(k) for k in cell_key(tasks[0], methods[0], 0, settings)} for r in load_records(results)]
     cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
     new = []
     for i, (task, method, seed) in enumerate(cells):

@@ -23,7 +23,7 @@ from pathlib import Path
 import draccus
 import numpy as np
 
-from ..benchmark import EMPTY_CLOUD_WARNING, parse_losses, run_logged, wilson_interval
+from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
 
 logger = logging.getLogger(__name__)
@@ -97,7 +97,6 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     bin_dir = Path(sys.executable).parent
     out = Path(cfg.output_dir)
     name = cfg.task.split("-")[0].lower()
-    data, memory_path = out / "data" / name, out / "data" / f"{name}_memory.safetensors"
     run_dir = out / cfg.conditioning
     if run_dir.exists():
         raise FileExistsError(f"{run_dir} exists (an earlier run); move it away or pass another --output_dir.")
@@ -105,31 +104,8 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     timings, t_start = {}, time.perf_counter()
 
     t0 = time.perf_counter()
-    if not data.exists():
-        from ..sim.maniskill.demos import generate_demos
-
-        report = generate_demos(cfg.task, data, cfg.num_demos, cfg.demo_seed)
-        print(f"demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
-              f"{report.failed_seeds})")
-    else:
-        print(f"demos: reusing {data}")
-    meta = json.loads((data / "meta" / "affordtraj_demos.json").read_text())
+    data, memory_path, meta = ensure_demos(cfg.task, out / "data", cfg.num_demos, cfg.demo_seed)
     timings["demos_s"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    if not memory_path.exists():
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
-
-        from ..affordance.image_encoders import make_image_encoder
-        from ..affordance.memory import save_memory
-        from .build_memory import build_memory_from_dataset
-
-        memory_data = LeRobotDataset(f"local/{name}_memory", root=f"{data}_memory")
-        demos = LeRobotDataset(f"local/{name}", root=data)
-        memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
-                                           make_image_encoder("color_shape"), motion_dataset=demos)
-        save_memory(memory, memory_path)
-    timings["memory_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     train_dir = run_dir / "train"
