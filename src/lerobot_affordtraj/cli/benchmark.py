@@ -19,8 +19,10 @@ from pathlib import Path
 import draccus
 
 from ..benchmark import BenchmarkSettings, load_records, report, run_benchmark
+from .help_text import documented
 
 
+@documented
 @dataclass
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,

@@ -32,6 +32,7 @@ from ..affordance.memory import AffordanceMemory, save_memory
 from ..affordance.se3 import pose_compose, pose_inverse
 from ..constants import OBS_CONTACT_POINT, OBS_OBJECT_POSE
 from ..progress import progress
+from .help_text import documented
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +50,7 @@ class MemoryDatasetConfig:
     episodes: list[int] | None = None
 
 
+@documented
 @dataclass
 class BuildMemoryConfig:
     """Args:

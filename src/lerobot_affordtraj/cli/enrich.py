@@ -17,6 +17,8 @@ from pathlib import Path
 
 import draccus
 
+from .help_text import documented
+
 
 @dataclass
 class SourceDataset:
@@ -29,6 +31,7 @@ class SourceDataset:
     root: str = ""
 
 
+@documented
 @dataclass
 class EnrichConfig:
     """Args:

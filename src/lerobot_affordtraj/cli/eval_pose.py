@@ -33,6 +33,7 @@ from ..pose_eval import (
     summarize,
 )
 from ..progress import progress
+from .help_text import documented
 
 logger = logging.getLogger(__name__)
 
@@ -59,6 +60,7 @@ class EvalPoseDatasetConfig:
     episodes: list[int] | None = None
 
 
+@documented
 @dataclass
 class EvalPoseConfig:
     """Args:
@@ -138,8 +140,8 @@ def markdown_tables(results: dict, horizon: int) -> str:
                     lines.append(f"| {row} | " + " | ".join(_fmt(cells[f"k={k + 1}"][row]) for k in range(horizon)) + " |")
                 lines.append("")
             verdict = all(beats_trivial(summary, frame_set, m) for m in ("translation_mm", "rotation_deg"))
-            lines += [f"Model beats both trivial predictors at every k (paired 95 % interval < 0), "
-                      f"translation and rotation: **{'yes' if verdict else 'no'}**", ""]
+            lines += [(f"Model beats both trivial predictors at every k (paired 95 % interval < 0), "
+                       f"translation and rotation: **{'yes' if verdict else 'no'}**"), ""]
     return "\n".join(lines)
 
 

@@ -16,10 +16,12 @@ from pathlib import Path
 import draccus
 
 from ..sim.maniskill.solutions.planned import PLANNED_TASKS
+from .help_text import documented
 
 ALL_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "PushCube-v1", "PokeCube-v1")
 
 
+@documented
 @dataclass
 class DemosConfig:
     """Args:

@@ -25,10 +25,12 @@ import numpy as np
 
 from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
+from .help_text import documented
 
 logger = logging.getLogger(__name__)
 
 
+@documented
 @dataclass
 class QuickstartConfig:
     """Args:

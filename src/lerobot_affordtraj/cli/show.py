@@ -32,6 +32,7 @@ from ..constants import (
     OBS_TARGET_POSE,
 )
 from ..visualize import draw_affordance, write_png, write_video
+from .help_text import documented
 
 logger = logging.getLogger(__name__)
 
@@ -67,6 +68,7 @@ class ShowEnvConfig:
     task: str | None = None
 
 
+@documented
 @dataclass
 class ShowConfig:
     """Args:
