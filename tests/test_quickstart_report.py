@@ -4,6 +4,7 @@ import cv2
 import pytest
 
 from lerobot_affordtraj.cli.quickstart import parse_losses, plot_results, wilson_interval
+from lerobot_affordtraj.plots import loss_curve, pyplot, success_bars
 
 
 def test_wilson_interval_known_values():
@@ -20,7 +21,22 @@ def test_parse_losses_reads_lerobot_big_numbers():
     assert parse_losses(log, log_freq=50) == [(50, 2.153), (100, 0.0421)]
 
 
-def test_plot_is_written(tmp_path):
-    path = plot_results([(50, 2.0), (100, 1.0), (150, 0.5)], [True, False, True], tmp_path / "p.png", "t")
+def test_plot_is_written_with_labelled_axes_and_interval(tmp_path):
+    path = plot_results([(50, 2.0), (100, 1.0), (150, 0.5)], [True, False, True], tmp_path / "p.png", "t",
+                        seeds=[10, 11, 12])
     image = cv2.imread(str(path))
-    assert image is not None and image.shape[1] == 960
+    assert image is not None and image.shape[1] == 13 * 120
+
+
+def test_plot_helpers_label_axes_and_draw_the_wilson_whisker():
+    plt = pyplot()
+    fig, (a, b) = plt.subplots(1, 2)
+    loss_curve(a, [(50, 2.0), (100, 1.0)])
+    success_bars(b, ["PushCube"], {"full": [(40, 50)]}, reference={"full": [100.0]})
+    assert a.get_xlabel() == "training step" and "loss" in a.get_ylabel()
+    assert b.get_ylabel() == "success rate (%)"
+    (whisker,) = [c for c in b.collections if c.get_segments()]
+    (segment,) = whisker.get_segments()
+    lo, hi = wilson_interval(40, 50)
+    assert segment[:, 1].min() == pytest.approx(100 * lo) and segment[:, 1].max() == pytest.approx(100 * hi)
+    plt.close(fig)

@@ -361,10 +361,7 @@ def _fmt_cell(records: list[dict]) -> str:
 def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[Path, Path]:
     """`benchmark.md` (per task and average, paper beside ours, paired McNemar against `baseline`) and
     `benchmark.png` (grouped bars with Wilson whiskers) in `out_dir`."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plots import pyplot, save_figure, success_bars
 
     if not records:
         raise ValueError("no benchmark records to report (run some cells first).")
@@ -421,33 +418,20 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
     md = out_dir / "benchmark.md"
     md.write_text("\n".join(lines) + "\n")
 
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(max(6, 1.6 * len(tasks) + 2), 4))
-    width = 0.8 / max(len(methods), 1)
-    x = np.arange(len(tasks))
-    for j, m in enumerate(methods):
-        mean, lo_err, hi_err = [], [], []
+    series, reference = {}, {}
+    for m in methods:
+        cells = []
         for t in tasks:
             rs = by.get((t, m), [])
-            k, n = sum(r["successes"] for r in rs), sum(r["episodes"] for r in rs)
-            rate = k / n if n else np.nan
-            lo, hi = wilson_interval(k, n) if n else (np.nan, np.nan)
-            mean.append(100 * rate)
-            lo_err.append(max(100 * (rate - lo), 0.0) if n else 0)
-            hi_err.append(max(100 * (hi - rate), 0.0) if n else 0)
-        xs = x + (j - (len(methods) - 1) / 2) * width
-        ax.bar(xs, mean, width, yerr=[lo_err, hi_err], capsize=3, label=METHOD_NAMES.get(m, m))
+            n = sum(r["episodes"] for r in rs)
+            cells.append((sum(r["successes"] for r in rs), n) if n else None)
+        series[METHOD_NAMES.get(m, m)] = cells
         if m in PAPER_RESULTS:
-            paper = [PAPER_RESULTS[m].get(t, (np.nan,))[0] for t in tasks]
-            ax.plot(xs, paper, "kD", markersize=4, label="paper" if j == min(
-                i for i, mm in enumerate(methods) if mm in PAPER_RESULTS) else None)
-    ax.set_xticks(x, [task_name(t) for t in tasks])
-    ax.set_ylabel("success rate (%)")
-    ax.set_ylim(0, 105)
+            reference[METHOD_NAMES.get(m, m)] = [PAPER_RESULTS[m].get(t, (None,))[0] for t in tasks]
+    success_bars(ax, [task_name(t) for t in tasks], series, reference)
     ax.set_title("ManiSkill3 success, 95 % Wilson intervals (◆ paper)", fontsize=10)
     ax.legend(fontsize=8, ncol=min(len(methods), 4))
-    ax.grid(axis="y", alpha=0.3)
-    fig.tight_layout()
-    png = out_dir / "benchmark.png"
-    fig.savefig(png, dpi=120)
-    plt.close(fig)
+    png = save_figure(fig, out_dir / "benchmark.png")
     return md, png

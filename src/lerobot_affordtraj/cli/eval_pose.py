@@ -21,6 +21,7 @@ import draccus
 import torch
 
 from ..constants import OBS_OBJECT_POSE, OBS_STATE, OBS_TARGET_POSE
+from ..plots import pyplot, save_figure
 from ..pose_eval import (
     FRAME_SETS,
     PREDICTORS,
@@ -147,11 +148,7 @@ def markdown_tables(results: dict, horizon: int) -> str:
 
 def plot_per_step(curves: dict, path: Path, title: str) -> None:
     """Error against episode step t, one panel per k and metric (the paper's per-episode-step figure)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     histories = list(curves)
     horizon = next(iter(curves.values()))["translation_mm"]["model"].shape[1]
     fig, axes = plt.subplots(2 * len(histories), horizon, figsize=(3.2 * horizon, 2.6 * 2 * len(histories)),
@@ -169,9 +166,7 @@ def plot_per_step(curves: dict, path: Path, title: str) -> None:
         ax.set_xlabel("episode step t")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def run(cfg: EvalPoseConfig) -> dict:

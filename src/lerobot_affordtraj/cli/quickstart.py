@@ -21,10 +21,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import draccus
-import numpy as np
 
 from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
+from ..plots import loss_curve, per_seed_strip, pyplot, save_figure, success_bars
 from .help_text import documented
 
 logger = logging.getLogger(__name__)
@@ -62,30 +62,21 @@ class QuickstartConfig:
     output_dir: str = "outputs/quickstart"
 
 
-def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: Path, title: str) -> Path:
-    """Training loss (left) and per-episode success (right) as one PNG (OpenCV)."""
-    import cv2
-
-    w, h, m = 480, 320, 40
-    img = np.full((h, 2 * w, 3), 255, np.uint8)
-    if losses:
-        steps, values = np.array([s for s, _ in losses], float), np.log10(np.array([v for _, v in losses]) + 1e-8)
-        xs = m + (steps - steps.min()) / max(np.ptp(steps), 1) * (w - 2 * m)
-        ys = h - m - (values - values.min()) / max(np.ptp(values), 1e-6) * (h - 2 * m)
-        cv2.polylines(img, [np.stack([xs, ys], 1).astype(np.int32)], False, (180, 80, 20), 2)
-        cv2.putText(img, f"train loss (log10) {values.max():.2f}..{values.min():.2f}, step {int(steps.max())}",
-                    (m, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    n = max(len(successes), 1)
-    cell = (w - 2 * m) / n
-    for i, ok in enumerate(successes):
-        x0 = int(w + m + i * cell)
-        cv2.rectangle(img, (x0, h // 2 - 30), (int(x0 + cell) - 1, h // 2 + 30), (40, 170, 40) if ok else (40, 40, 200), -1)
-    rate = np.mean(successes) if successes else 0.0
-    cv2.putText(img, f"{title}: {sum(successes)}/{len(successes)} = {100 * rate:.0f}% (green = success)",
-                (w + m, 24), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), img)
-    return path
+def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: Path, title: str,
+                 seeds: list[int] | None = None) -> Path:
+    """One PNG: training loss against step (left), the success rate with its 95 % Wilson interval (middle),
+    and the outcome of every evaluation seed (right)."""
+    plt = pyplot()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), gridspec_kw={"width_ratios": [3, 1.2, 3]})
+    loss_curve(axes[0], losses)
+    axes[0].set_title("training loss", fontsize=10)
+    k, n = sum(successes), len(successes)
+    success_bars(axes[1], [title], {"success": [(k, n) if n else None]})
+    lo, hi = wilson_interval(k, n)
+    axes[1].set_title(f"{k}/{n} = {100 * k / max(n, 1):.0f} % [{100 * lo:.0f}, {100 * hi:.0f}]", fontsize=10)
+    per_seed_strip(axes[2], seeds if seeds is not None else list(range(n)), successes)
+    axes[2].set_title("per evaluation episode", fontsize=10)
+    return save_figure(fig, path)
 
 
 @draccus.wrap()
@@ -140,7 +131,8 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     successes = [bool(s) for task in info["per_task"] for s in task["metrics"]["successes"]]
     k, n = sum(successes), len(successes)
     lo, hi = wilson_interval(k, n)
-    plot = plot_results(losses, successes, run_dir / "quickstart.png", f"{cfg.task} {cfg.conditioning}")
+    plot = plot_results(losses, successes, run_dir / "quickstart.png", f"{cfg.task} {cfg.conditioning}",
+                        seeds=list(range(cfg.eval_seed, cfg.eval_seed + n)))
     timings["total_s"] = time.perf_counter() - t_start
     overlap = set(range(cfg.eval_seed, cfg.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
     summary = {
