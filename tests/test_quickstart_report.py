@@ -40,3 +40,15 @@ def test_plot_helpers_label_axes_and_draw_the_wilson_whisker():
     lo, hi = wilson_interval(40, 50)
     assert segment[:, 1].min() == pytest.approx(100 * lo) and segment[:, 1].max() == pytest.approx(100 * hi)
     plt.close(fig)
+
+
+def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
+    """LeRobot's training bar writes one line per step into a pipe; run_logged keeps a log readable."""
+    import sys
+
+    from lerobot_affordtraj.benchmark import run_logged
+
+    script = "import time\nfrom tqdm import tqdm\nfor _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
+    log = run_logged([sys.executable, "-c", script], tmp_path / "child.log", echo=False)
+    assert "300/300" in log
+    assert len(log.splitlines()) < 10, log

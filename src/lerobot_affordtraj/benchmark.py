@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .fast_dataset import ENV_VAR
+from .progress import LOG_INTERVAL_S
 
 logger = logging.getLogger(__name__)
 
@@ -169,7 +170,13 @@ def git_commit() -> str:
 
 
 def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True) -> str:
-    """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure."""
+    """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure.
+
+    The CLI's tqdm bars (LeRobot's training and rollout bars) write to a pipe here, so they are throttled
+    through tqdm's `TQDM_MININTERVAL` default to one line every `progress.LOG_INTERVAL_S`.
+    """
+    env = dict(os.environ if env is None else env)
+    env.setdefault("TQDM_MININTERVAL", str(LOG_INTERVAL_S))
     if echo:
         print("$ " + " ".join(cmd), flush=True)
     lines = []
