@@ -8,14 +8,13 @@ from types import SimpleNamespace
 import huggingface_hub
 import pytest
 import torch
+from helpers import frame_observation, make_tiny_policy, training_batch
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.policies.factory import make_pre_post_processors
 from safetensors.torch import load_file, save_file
 
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
-
-from helpers import frame_observation, make_tiny_policy, training_batch
 
 INFERENCE_FILES = {
     "config.json",
@@ -130,6 +129,13 @@ def test_push_uploads_every_file_inference_needs(synthetic_dataset, tmp_path, mo
     post.push_to_hub(policy.config.repo_id)
 
     assert len(validated) == 1 and "affordtraj" in str(validated[0])
+    # Our card (through LeRobot's generate_model_card hook), not LeRobot's generic one.
+    card = (mirror / "README.md").read_text()
+    assert 'pip install "lerobot_policy_affordtraj==' in card and "import lerobot_policy_affordtraj" in card
+    assert "lerobot-eval --policy.path=someone/affordtraj-test" in card
+    assert f"`{synthetic_dataset.repo_id}`" in card and "| conditioning | `full` |" in card
+    assert "AffordTrajDP: Dynamic Affordance-Guided Visuomotor Policy Learning" in card and "@article" in card
+    assert "python lerobot/scripts/train.py" not in card  # LeRobot's generic template
     assert [u["repo_id"] for u in uploads] == ["someone/affordtraj-test"] * 3
     pushed = {f for u in uploads for f in u["files"]}
     assert INFERENCE_FILES | {"train_config.json", "README.md"} <= pushed, sorted(pushed)
@@ -140,3 +146,36 @@ def test_push_uploads_every_file_inference_needs(synthetic_dataset, tmp_path, mo
         actions_for(policy, pre, post, synthetic_dataset, steps=3),
         actions_for(loaded, pre2, post2, synthetic_dataset, steps=3),
     )
+
+
+def test_model_card_with_results_and_metadata(synthetic_dataset):
+    """The card the quickstart writes beside its checkpoint: measured success with its interval and seeds."""
+    from huggingface_hub import ModelCard
+
+    from lerobot_affordtraj.model_card import build_model_card
+
+    policy, _, _ = make_tiny_policy(synthetic_dataset, conditioning="dp3")
+    results = [{"task": "PushCube-v1", "successes": 40, "episodes": 50, "wilson95": [0.6696, 0.8876],
+                "eval_seeds": [10000, 10049]}]
+    card = build_model_card(policy.config, "local/pushcube", results=results)
+    text = str(card)
+    assert "| PushCube-v1 | 40/50 = 80 % | 67.0–88.8 % | 10000–10049 |" in text
+    assert "--env.type=maniskill --env.task=PushCube-v1" in text and "DP3 baseline" in text
+    data = ModelCard(text).data
+    assert data.library_name == "lerobot" and data.license == "apache-2.0" and data.datasets == ["local/pushcube"]
+    assert {"affordtraj", "conditioning-dp3"} <= set(data.tags)
+
+
+def test_quickstart_writes_the_card_into_its_checkpoint(synthetic_dataset, tmp_path):
+    from huggingface_hub import ModelCard
+
+    from lerobot_affordtraj.cli.quickstart import write_model_card
+
+    policy, _, _ = make_tiny_policy(synthetic_dataset)
+    policy.save_pretrained(tmp_path)
+    result = {"task": "PushCube-v1", "successes": 47, "episodes": 50, "wilson95": [0.838, 0.979],
+              "eval_seeds": [10000, 10049]}
+    path = write_model_card(tmp_path, "local/pushcube", result)
+    card = ModelCard.load(path)
+    assert "47/50 = 94 %" in card.text and card.data.datasets == ["local/pushcube"]
+    assert AffordTrajPolicy.from_pretrained(tmp_path).config.conditioning == "full"

@@ -3,7 +3,7 @@
 `AffordTrajModel` is a pure `nn.Module`: a DP3 point-cloud diffusion policy whose FiLM conditioning is
 [point feature, state feature, static affordance feature, trajectory feature] for each observation
 step, flattened over the `n_obs_steps` steps. Which affordance features exist is set by
-`config.conditioning` (dp3 / center / contact / traj / full).
+`config.conditioning` (dp3 / center / contact / traj / spot / afforddp / full).
 """
 
 from collections import deque
@@ -71,6 +71,15 @@ class AffordTrajPolicy(PreTrainedPolicy):
             geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features, dataset_stats)
             self.model.pose_model.metres_per_unit.fill_(float(geometry.xyz_centre_and_scale()[1]))
         self.reset()
+
+    def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
+        """LeRobot's card hook (`push_model_to_hub`): our card (`model_card.py`) instead of the generic one,
+        so a pushed checkpoint says how to install the plugin that loads it and what it was trained on."""
+        from .model_card import build_model_card
+
+        card = build_model_card(self.config, dataset_repo_id, license=license, tags=tags, train_cfg=cfg)
+        card.validate()  # the Hub's metadata validator, as LeRobot's own hook does (a request to the Hub)
+        return card
 
     @property
     def input_keys(self) -> tuple[str, ...]:

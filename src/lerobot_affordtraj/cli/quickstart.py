@@ -24,6 +24,7 @@ import draccus
 
 from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged, wilson_interval
 from ..fast_dataset import ENV_VAR
+from ..model_card import build_model_card
 from ..plots import loss_curve, per_seed_strip, pyplot, save_figure, success_bars
 from .help_text import documented
 
@@ -77,6 +78,17 @@ def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: P
     per_seed_strip(axes[2], seeds if seeds is not None else list(range(n)), successes)
     axes[2].set_title("per evaluation episode", fontsize=10)
     return save_figure(fig, path)
+
+
+def write_model_card(checkpoint: Path, dataset_repo_id: str, result: dict) -> Path:
+    """The Hub card (`model_card.py`) with this run's measured success, as `README.md` in the checkpoint, so
+    `huggingface-cli upload <repo> <checkpoint>` publishes it with the weights."""
+    from lerobot.configs.policies import PreTrainedConfig
+
+    config = PreTrainedConfig.from_pretrained(checkpoint)
+    card = build_model_card(config, dataset_repo_id, results=[result], env_task=result["task"])
+    card.save(str(checkpoint / "README.md"))
+    return checkpoint / "README.md"
 
 
 @draccus.wrap()
@@ -134,13 +146,16 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     plot = plot_results(losses, successes, run_dir / "quickstart.png", f"{cfg.task} {cfg.conditioning}",
                         seeds=list(range(cfg.eval_seed, cfg.eval_seed + n)))
     timings["total_s"] = time.perf_counter() - t_start
+    card = write_model_card(ckpt, f"local/{name}", {
+        "task": cfg.task, "successes": k, "episodes": n, "wilson95": [lo, hi],
+        "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1]})
     overlap = set(range(cfg.eval_seed, cfg.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
     summary = {
         "config": asdict(cfg), "success_rate": k / max(n, 1), "successes": k, "episodes": n,
         "wilson95": [lo, hi], "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1],
         "eval_demo_seed_overlap": sorted(overlap), "final_loss": losses[-1][1] if losses else None,
         "timings_s": timings, "videos": info["overall"].get("video_paths", [])[:3], "plot": str(plot.resolve()),
-        "checkpoint": str(ckpt.resolve()),
+        "checkpoint": str(ckpt.resolve()), "model_card": str(card.resolve()),
         "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
