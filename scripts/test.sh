@@ -8,5 +8,5 @@ bash scripts/install_cpu_rendering.sh
 bash scripts/install_ffmpeg.sh
 # The real-arm tests import pyrealsense2, which needs the system libusb-1.0.
 bash scripts/install_robot_deps.sh
-bash scripts/setup.sh dev,sim,robots
+bash scripts/setup.sh dev,sim,robots,viz
 exec .venv/bin/python -m pytest -q "$@"

@@ -2,6 +2,7 @@
 and that conversion and evaluation produce the same processed observation (one function)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -110,3 +111,22 @@ def test_refuses_to_overwrite_and_unknown_tasks(pushcube):
         generate_demos("PullCube-v1", pushcube[0].parent / "pull", num_demos=1)
     with pytest.raises(ValueError, match="planner always starts at seed 0"):
         generate_demos("StackCube-v1", pushcube[0].parent / "stack", num_demos=1, seed=5)
+
+
+@pytest.mark.parametrize("suffix", ["", "_memory"])
+def test_lerobot_dataset_viz_opens_our_datasets(pushcube, tmp_path, suffix):
+    """LeRobot's own viewer (the `viz` extra: rerun) on the demos and on the RGB-D memory dataset, in rerun's
+    save mode (an .rrd file instead of a viewer window)."""
+    pytest.importorskip("rerun", reason="the viz extra (rerun-sdk) is not installed")
+    from conftest import run_cli
+
+    root = Path(f"{pushcube[0]}{suffix}")
+    out = tmp_path / "rrd"
+    run_cli("lerobot-dataset-viz", [f"--repo-id=local/pushcube{suffix}", f"--root={root}", "--episode-index=0",
+                                    "--mode=local", "--save=1", f"--output-dir={out}", "--num-workers=0"], tmp_path)
+    (rrd,) = out.glob("*.rrd")
+    payload = rrd.read_bytes()
+    if not suffix:
+        assert b"/state" in payload and b"/action" in payload
+    else:
+        assert b"observation.images.base_camera_depth:DepthImage" in payload  # depth shown as depth
