@@ -26,7 +26,7 @@ robot:
   gripper_closed_raw: 230        # the fingers' fully closed reading on your gripper
   cameras:
     front:
-      type: affordtraj_realsense   # aligned depth in mm + intrinsics + extrinsics (README "Real arms")
+      type: affordtraj_realsense   # aligned depth in mm + intrinsics + extrinsics (docs/real_arms.md)
       serial_number_or_name: "123456789012"
       width: 640
       height: 480

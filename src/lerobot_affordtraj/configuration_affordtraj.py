@@ -494,7 +494,7 @@ class AffordTrajConfig(PreTrainedConfig):
                 raise ValueError(
                     f"The `affordtraj` policy with conditioning={self.conditioning!r} needs the input "
                     f"feature '{key}' (shape {_fmt_shape(expected)}), but the dataset/env provides only "
-                    f"{sorted(features)}. Add '{key}' to the dataset (see README, 'Dataset features'), or "
+                    f"{sorted(features)}. Add '{key}' to the dataset (see docs/datasets.md), or "
                     f"choose a conditioning that does not use it (--policy.conditioning=dp3)."
                 )
             if len(ft.shape) != len(expected) or any(
