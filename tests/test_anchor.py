@@ -211,6 +211,43 @@ def test_rgbd_view_reads_lerobot_millimetre_depth_as_metres():
         rgbd_view(obs, "top", 0, [SEG_BOX])
 
 
+@pytest.mark.parametrize("case", ["millimetres as metres", "metres as millimetres"])
+def test_depth_in_the_wrong_unit_is_refused_not_transferred(memory_file, case):
+    """The silent failure this guards against: mm depth under the metres key put the contact ~600 m away,
+    reported as a transfer. Now the anchor step refuses the view, naming the key and both conventions."""
+    from lerobot_affordtraj.constants import CameraKeys
+
+    keys = CameraKeys("top")
+    _, obs = scene_observation(3)
+    depth_m = obs[keys.depth]
+    if case == "millimetres as metres":
+        bad, match = {keys.depth: depth_m * 1000}, r"'observation.top_depth' has a median depth of \d{3}\.\d m: that is millimetres read as metres"
+    else:
+        obs = {k: v for k, v in obs.items() if k != keys.depth}
+        bad, match = {keys.image_depth: depth_m[:, None]}, r"'observation.images.top_depth' .* metres read as millimetres"
+    for fallback in ("memory_contact", "error"):  # a unit error is refused whatever the transfer fallback
+        step = make_step(memory_file, transfer_fallback=fallback)
+        with pytest.raises(ValueError, match=match):
+            run_step(step, {**obs, **bad})
+
+
+def test_transferred_contact_off_the_object_falls_back(memory_file, caplog, monkeypatch):
+    """A match whose back-projected point is not on the object's points (here: the matcher returns a pixel
+    on the table) is not used: the retrieved demo's contact, with a warning; or an error with "error"."""
+    from lerobot_affordtraj.affordance import transfer
+
+    _, obs = scene_observation(4)
+    monkeypatch.setattr(transfer.SiftRansacMatcher, "match", lambda self, *a, **k: np.array([0.0, 0.0]))
+    step = make_step(memory_file)
+    seg = obs["observation.top_segmentation"][0].numpy()
+    assert seg[0, 0] != SEG_BOX  # the crop's corner pixel, mapped back, lies off the box
+    with caplog.at_level(logging.WARNING):
+        run_step(step, obs)
+    assert step.anchors[0].method == "memory_contact" and "from the target object's points" in caplog.text
+    with pytest.raises(ValueError, match=r"lies \d+\.\d cm from the target object's points"):
+        run_step(make_step(memory_file, transfer_fallback="error"), obs)
+
+
 @pytest.mark.parametrize("episodes, match", [([], "selection is empty"), ([0, 7], r"episodes \[7\] are out of range.*0\.\.2")])
 def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, match):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset

@@ -1,6 +1,7 @@
 """Checkpoints: exact round trip of policy + processors, strict state-dict keys, the Hub push file list."""
 
 import fnmatch
+import json
 import shutil
 from pathlib import Path
 from types import SimpleNamespace
@@ -179,3 +180,72 @@ def test_quickstart_writes_the_card_into_its_checkpoint(synthetic_dataset, tmp_p
     card = ModelCard.load(path)
     assert "47/50 = 94 %" in card.text and card.data.datasets == ["local/pushcube"]
     assert AffordTrajPolicy.from_pretrained(tmp_path).config.conditioning == "full"
+
+
+def _truncate(path, keep=0.5):
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * keep)])
+
+
+def _damage(ckpt, case):
+    """Apply one damage to a saved checkpoint directory; returns (what to load, text the error must name)."""
+    if case == "truncated weights":
+        _truncate(ckpt / "model.safetensors")
+        return ckpt, "model.safetensors"
+    if case == "empty processor state":
+        name = "policy_preprocessor_step_4_normalizer_processor.safetensors"
+        (ckpt / name).write_bytes(b"")
+        return ckpt, name
+    if case == "malformed config.json":
+        text = (ckpt / "config.json").read_text()
+        (ckpt / "config.json").write_text(text[: len(text) // 2])
+        return ckpt, "config.json"
+    if case == "malformed processor json":
+        (ckpt / "policy_postprocessor.json").write_text("{not json")
+        return ckpt, "policy_postprocessor.json"
+    if case == "another policy type":
+        config = json.loads((ckpt / "config.json").read_text())
+        config["type"] = "diffusion"
+        (ckpt / "config.json").write_text(json.dumps(config))
+        return ckpt, "'diffusion'"
+    if case == "missing weights":
+        (ckpt / "model.safetensors").unlink()
+        return ckpt, "has no model.safetensors"
+    if case == "missing local directory":
+        return ckpt.parent / "outputs" / "train" / "checkpoints" / "last" / "pretrained_model", "does not exist"
+    if case == "file instead of directory":
+        return ckpt / "config.json", "is a file"
+    raise AssertionError(case)
+
+
+DAMAGES = ["truncated weights", "empty processor state", "malformed config.json", "malformed processor json",
+           "another policy type", "missing weights", "missing local directory", "file instead of directory"]
+
+
+@pytest.mark.parametrize("case", DAMAGES)
+def test_damaged_checkpoint_is_reported_by_file(synthetic_dataset, tmp_path, case):
+    policy, pre, post = make_tiny_policy(synthetic_dataset)
+    ckpt = tmp_path / "pretrained_model"
+    for part in (policy, pre, post):
+        part.save_pretrained(ckpt)
+    target, named = _damage(ckpt, case)
+    expected = FileNotFoundError if case.startswith("missing") else ValueError
+    with pytest.raises(expected) as err:
+        AffordTrajPolicy.from_pretrained(target)
+    assert named in str(err.value), str(err.value)
+
+
+def test_relative_path_that_is_not_there_is_not_taken_for_a_hub_id(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "outputs").mkdir()
+    with pytest.raises(FileNotFoundError, match="No checkpoint directory outputs/run"):
+        AffordTrajPolicy.from_pretrained("outputs/run")
+
+
+def test_truncated_memory_file_is_reported_by_file(memory_file, tmp_path):
+    from lerobot_affordtraj.affordance.memory import load_memory
+
+    broken = tmp_path / "memory.safetensors"
+    broken.write_bytes(Path(memory_file).read_bytes()[:100])
+    with pytest.raises(ValueError, match=r"memory\.safetensors \(100 bytes\) is not a readable safetensors file"):
+        load_memory(broken)

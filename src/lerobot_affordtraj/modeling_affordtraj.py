@@ -72,6 +72,16 @@ class AffordTrajPolicy(PreTrainedPolicy):
             self.model.pose_model.metres_per_unit.fill_(float(geometry.xyz_centre_and_scale()[1]))
         self.reset()
 
+    @classmethod
+    def from_pretrained(cls, pretrained_name_or_path, *, config=None, **kwargs):
+        """LeRobot's loader, after `checkpoint_files.check_checkpoint_dir` has checked a local directory: a
+        missing directory, a malformed `config.json`, another policy type or a truncated safetensors file is
+        reported by its path instead of as a Hub lookup or a raw library error."""
+        from .checkpoint_files import check_checkpoint_dir
+
+        check_checkpoint_dir(pretrained_name_or_path, need_config=config is None)
+        return super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
         """LeRobot's card hook (`push_model_to_hub`): our card (`model_card.py`) instead of the generic one,
         so a pushed checkpoint says how to install the plugin that loads it and what it was trained on."""

@@ -14,7 +14,8 @@ Modes:
   contact (ground-truth object poses make the object frames agree; no correspondence, no depth).
   Without a camera image it takes the task's medoid entry (the most typical demonstrated contact).
 
-Fallback: when correspondence or depth fails (too few features, no depth at the matched pixel) and
+Fallback: when correspondence or depth fails (too few features, no depth at the matched pixel, a contact
+that does not lie on the object's back-projected points) and
 `transfer_fallback="memory_contact"`, the retrieved entry's object-frame contact is used and a warning
 is logged; with "error" the failure is raised.
 """
@@ -30,6 +31,14 @@ from .memory import AffordanceMemory
 from .se3 import pose_apply, pose_inverse
 
 logger = logging.getLogger(__name__)
+
+#: Plausible median depth of a tabletop RGB-D view, metres: outside it the depth is in another unit (a
+#: millimetre image under the metres key reads as hundreds of "metres"; metres under the millimetre key as
+#: fractions of a millimetre).
+PLAUSIBLE_DEPTH_M = (0.02, 20.0)
+#: A transferred contact farther than this from every back-projected point of the target object's mask is
+#: not on the object (a match off the object, depth from the background): the transfer is not used.
+MAX_CONTACT_TO_OBJECT_M = 0.02
 
 ANCHOR_MODES = ("perception", "privileged")
 TRANSFER_FALLBACKS = ("memory_contact", "error")
@@ -107,6 +116,18 @@ def medoid_entry(memory: AffordanceMemory, task: str) -> int:
     return int(rows[torch.cdist(contacts, contacts).sum(1).argmin()])
 
 
+def distance_to_object(point_world: np.ndarray, view: RGBDView) -> float:
+    """Metres from `point_world` to the nearest back-projected pixel of the view's object mask (inf without
+    any valid depth on the mask)."""
+    from .transfer import back_project_pixels
+
+    vv, uu = np.nonzero(view.mask)
+    points = back_project_pixels(np.stack([uu, vv], 1), view.depth, view.intrinsics, view.cam_to_world)
+    if len(points) == 0:
+        return float("inf")
+    return float(np.linalg.norm(points - np.asarray(point_world)[None], axis=1).min())
+
+
 def estimate_anchor(
     memory: AffordanceMemory,
     task: str,
@@ -147,6 +168,10 @@ def estimate_anchor(
         src_crop = memory.crop[entry].numpy()
         matched = matcher.match(src_crop, memory.contact_pixel[entry].numpy(), crop, crop_mask)
         c_world = back_project(box.to_image(matched), view.depth, view.intrinsics, view.cam_to_world)
+        gap = distance_to_object(c_world, view)
+        if gap > MAX_CONTACT_TO_OBJECT_M:
+            raise ValueError(f"the transferred contact lies {100 * gap:.1f} cm from the target object's points "
+                             f"(more than {100 * MAX_CONTACT_TO_OBJECT_M:.0f} cm): not on the object.")
     except ValueError as err:
         if transfer_fallback == "error":
             raise
@@ -163,6 +188,27 @@ def estimate_anchor(
 def batched(x: torch.Tensor, unbatched_ndim: int) -> torch.Tensor:
     """Add a leading batch dimension when `x` has the unbatched number of dimensions."""
     return x.unsqueeze(0) if x.ndim == unbatched_ndim else x
+
+
+def check_depth_units(depth_m: np.ndarray, key: str, keys: CameraKeys) -> None:
+    """Refuse a depth image whose median valid value (read as metres) is no tabletop distance: the wrong unit.
+
+    Raises:
+        ValueError: naming the key, the median and where each unit belongs.
+    """
+    valid = depth_m[np.isfinite(depth_m) & (depth_m > 0)]
+    if valid.size == 0:
+        return
+    median = float(np.median(valid))
+    lo, hi = PLAUSIBLE_DEPTH_M
+    if median > hi:
+        raise ValueError(
+            f"'{key}' has a median depth of {median:.1f} m: that is millimetres read as metres. Pass millimetre "
+            f"depth as '{keys.image_depth}' (LeRobot's convention; converted here), or metres as '{keys.depth}'.")
+    if median < lo:
+        raise ValueError(
+            f"'{key}' has a median depth of {median * 1000:.2f} mm: that is metres read as millimetres. Pass metres "
+            f"as '{keys.depth}', or millimetres as '{keys.image_depth}'.")
 
 
 def rgbd_view(
@@ -216,6 +262,7 @@ def rgbd_view(
         elif depth.ndim >= 3 and depth.shape[-3] == 1 and depth.shape[-2:] == rgb.shape[:2]:
             depth = depth[..., 0, :, :]
         depth = batched(depth, 2)[index].cpu().float().numpy() * scale
+        check_depth_units(depth, keys.depth if scale == 1.0 else keys.image_depth, keys)
     elif need_depth:
         raise ValueError(
             f"contact transfer needs '{keys.depth}' (metres) or '{keys.image_depth}' (LeRobot's depth, millimetres), "

@@ -143,11 +143,14 @@ def load_memory(path) -> AffordanceMemory:
 
     from safetensors import safe_open
 
+    from ..checkpoint_files import check_safetensors
+
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
             f"No affordance memory at {path}: build one with `affordtraj-build-memory --output {path} ...`."
         )
+    check_safetensors(path, "affordance memory")
     with safe_open(str(path), framework="pt") as f:
         meta = f.metadata() or {}
         if meta.get("format") != "affordtraj-memory-v1":

@@ -94,6 +94,20 @@ def back_project(
     return point[:3]
 
 
+def back_project_pixels(pixels: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray,
+                        cam_to_world: np.ndarray | None = None) -> np.ndarray:
+    """(M, 3) points of the integer pixels (M, 2) = (u, v) that have valid depth (others are dropped)."""
+    pixels = np.asarray(pixels, np.int64).reshape(-1, 2)
+    z = depth[pixels[:, 1], pixels[:, 0]].astype(np.float64)
+    keep = np.isfinite(z) & (z > 0)
+    u, v, z = pixels[keep, 0].astype(np.float64), pixels[keep, 1].astype(np.float64), z[keep]
+    fx, fy, cx, cy = intrinsics[0, 0], intrinsics[1, 1], intrinsics[0, 2], intrinsics[1, 2]
+    points = np.stack([(u - cx) * z / fx, (v - cy) * z / fy, z, np.ones_like(z)], 1)
+    if cam_to_world is not None:
+        points = points @ np.asarray(cam_to_world, np.float64).T
+    return points[:, :3]
+
+
 class SiftRansacMatcher:
     """Weight-free correspondence: SIFT features, Lowe ratio test, RANSAC similarity transform.
 
