@@ -54,6 +54,7 @@ def main():
     ap.add_argument("--noise_prob", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--initial_noise", default="zero", choices=("zero", "seeded"))
+    ap.add_argument("--rotation_ref", default="hold", choices=("velocity", "hold"))
     args = ap.parse_args()
     torch.manual_seed(0)
 
@@ -77,7 +78,8 @@ def main():
     hist, tgt, st, fut = hist.float(), tgt.float(), st.float(), fut.float()
     model = PoseTrajectoryDiffusion(
         denoiser=args.denoiser, num_inference_steps=args.ddim, extra_cond_dim=(2 * st.shape[-1] + 7) * args.state,
-        history_noise_mm=args.noise_mm, history_noise_deg=args.noise_deg, history_noise_prob=args.noise_prob)
+        history_noise_mm=args.noise_mm, history_noise_deg=args.noise_deg, history_noise_prob=args.noise_prob,
+        rotation_reference=args.rotation_ref)
     model.metres_per_unit.fill_(float(scale))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-6)
     sched = torch.optim.lr_scheduler.LambdaLR(

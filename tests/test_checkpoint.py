@@ -249,3 +249,18 @@ def test_truncated_memory_file_is_reported_by_file(memory_file, tmp_path):
     broken.write_bytes(Path(memory_file).read_bytes()[:100])
     with pytest.raises(ValueError, match=r"memory\.safetensors \(100 bytes\) is not a readable safetensors file"):
         load_memory(broken)
+
+
+def test_pose_rotation_reference_is_stored_and_old_checkpoints_keep_velocity(synthetic_dataset, tmp_path):
+    """New pose models hold the rotation ("hold", the default) and say so in their weights; weights saved
+    before the option (no `rotation_reference_code`) load as the "velocity" reference they were trained with,
+    and the loaded config says the same."""
+    policy, _, _ = make_tiny_policy(synthetic_dataset)
+    assert policy.model.pose_model.rotation_reference == "hold" == policy.config.pose_rotation_reference
+    policy.save_pretrained(tmp_path)
+    assert AffordTrajPolicy.from_pretrained(tmp_path, strict=True).model.pose_model.rotation_reference == "hold"
+    tensors = load_file(str(tmp_path / "model.safetensors"))
+    del tensors["model.pose_model.rotation_reference_code"]
+    save_file(tensors, str(tmp_path / "model.safetensors"))
+    old = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+    assert old.model.pose_model.rotation_reference == "velocity" == old.config.pose_rotation_reference

@@ -52,3 +52,14 @@ def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
     log = run_logged([sys.executable, "-c", script], tmp_path / "child.log", echo=False)
     assert "300/300" in log
     assert len(log.splitlines()) < 10, log
+
+
+def test_demo_writes_do_not_draw_datasets_map_bars():
+    from datasets.utils import logging as ds_logging
+
+    from lerobot_affordtraj.progress import quiet_dataset_writes
+
+    assert ds_logging.is_progress_bar_enabled()
+    with quiet_dataset_writes():
+        assert not ds_logging.is_progress_bar_enabled()
+    assert ds_logging.is_progress_bar_enabled()

@@ -33,6 +33,7 @@ PRESETS: dict[str, dict] = {
 
 TRAJECTORY_SOURCES = ("ground_truth", "noised", "predicted")
 POSE_DENOISERS = ("mlp", "unet")
+POSE_ROTATION_REFERENCES = ("hold", "velocity")
 
 
 @dataclass(frozen=True)
@@ -163,6 +164,10 @@ class AffordTrajConfig(PreTrainedConfig):
         trajectory_noise_rotation_deg: Std of the rotation noise (degrees, random axis) of "noised".
         pose_denoiser: Denoiser of the pose-trajectory model: "mlp" (a residual MLP over the flattened
             H x 6 sequence; cheap at H = 4) or "unet" (the paper's FiLM 1D U-Net).
+        pose_rotation_reference: What the pose model's rotation residual is measured from: "hold" (the
+            last orientation held; objects that slide or are carried mostly keep it) or "velocity" (the
+            last angular velocity continued, as the translation always is). Checkpoints saved before this
+            option used "velocity" and keep it when loaded (docs/pose_model.md).
         pose_down_dims: Channel widths of the pose-trajectory U-Net ("unet").
         pose_step_embed_dim: Step-embedding width of the pose-trajectory denoiser.
         pose_mlp_hidden_dim: Width of the pose MLP's residual blocks ("mlp").
@@ -281,6 +286,7 @@ class AffordTrajConfig(PreTrainedConfig):
 
     # Pose-trajectory diffusion model ("traj", "spot" and "full").
     pose_denoiser: str = "mlp"
+    pose_rotation_reference: str = "hold"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
     pose_mlp_hidden_dim: int = 256
@@ -395,6 +401,9 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(f"`pose_initial_noise` must be 'zero' or 'seeded', got {self.pose_initial_noise!r}.")
         if not 0 <= self.pose_history_noise_prob <= 1 or self.pose_history_noise_mm < 0 or self.pose_history_noise_deg < 0:
             raise ValueError("`pose_history_noise_prob` must be in [0, 1] and the noise stds >= 0.")
+        if self.pose_rotation_reference not in POSE_ROTATION_REFERENCES:
+            raise ValueError(f"`pose_rotation_reference` must be one of {POSE_ROTATION_REFERENCES}, "
+                             f"got {self.pose_rotation_reference!r}.")
         if self.pose_denoiser not in POSE_DENOISERS:
             raise ValueError(f"`pose_denoiser` must be one of {POSE_DENOISERS}, got {self.pose_denoiser!r}.")
         if self.drop_n_last_frames is None:

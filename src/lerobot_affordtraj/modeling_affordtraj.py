@@ -80,7 +80,11 @@ class AffordTrajPolicy(PreTrainedPolicy):
         from .checkpoint_files import check_checkpoint_dir
 
         check_checkpoint_dir(pretrained_name_or_path, need_config=config is None)
-        return super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+        policy = super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
+        pose_model = policy.model.pose_model
+        if pose_model is not None:  # the weights know how their pose model was trained (older checkpoints)
+            policy.config.pose_rotation_reference = pose_model.rotation_reference
+        return policy
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
         """LeRobot's card hook (`push_model_to_hub`): our card (`model_card.py`) instead of the generic one,
@@ -237,6 +241,7 @@ class AffordTrajModel(nn.Module):
                 history=config.n_obs_steps,
                 horizon=config.affordance_horizon,
                 denoiser=config.pose_denoiser,
+                rotation_reference=config.pose_rotation_reference,
                 down_dims=tuple(config.pose_down_dims),
                 step_embed_dim=config.pose_step_embed_dim,
                 kernel_size=config.kernel_size,

@@ -2,6 +2,7 @@
 CI, a background run) one line at most every 30 s instead of one per update."""
 
 import sys
+from contextlib import contextmanager
 
 from tqdm import tqdm
 
@@ -17,3 +18,18 @@ def progress(iterable=None, **kwargs) -> tqdm:
         kwargs.setdefault("dynamic_ncols", False)
         kwargs.setdefault("ncols", 100)
     return tqdm(iterable, **kwargs)
+
+
+@contextmanager
+def quiet_dataset_writes():
+    """Hide Hugging Face `datasets`' per-episode "Map" bars while we write episodes under our own bar (each
+    `save_episode` draws two, which fill a log with two lines per episode)."""
+    from datasets.utils import logging as ds_logging
+
+    was_enabled = ds_logging.is_progress_bar_enabled()
+    ds_logging.disable_progress_bar()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            ds_logging.enable_progress_bar()

@@ -72,6 +72,7 @@ class EnrichConfig:
 
 @draccus.wrap()
 def main(cfg: EnrichConfig) -> None:
+    from ..progress import quiet_dataset_writes
     from ..real.enrich import PerceptionSettings, enrich_dataset
 
     logging.basicConfig(level=logging.INFO)
@@ -91,10 +92,11 @@ def main(cfg: EnrichConfig) -> None:
         workspace_max=tuple(cfg.workspace_max),
     )
     records = json.loads(Path(cfg.camera_records).read_text()) if cfg.camera_records else None
-    report = enrich_dataset(
-        cfg.dataset.repo_id, cfg.dataset.root, cfg.output_root, settings, out_repo_id=cfg.output_repo_id,
-        horizon=cfg.horizon, grasp_threshold=cfg.grasp_threshold, camera_records=records,
-    )
+    with quiet_dataset_writes():
+        report = enrich_dataset(
+            cfg.dataset.repo_id, cfg.dataset.root, cfg.output_root, settings, out_repo_id=cfg.output_repo_id,
+            horizon=cfg.horizon, grasp_threshold=cfg.grasp_threshold, camera_records=records,
+        )
     print(
         f"affordtraj-enrich: {report.written}/{report.episodes} episodes, {report.frames} frames "
         f"({report.seconds_per_frame * 1000:.0f} ms/frame) -> {cfg.output_root} (+ {cfg.output_root}_memory); "

@@ -1,10 +1,11 @@
 """Pose-trajectory diffusion: future object poses T_{t+1..t+H} from the tracked pose history.
 
 Poses are 7-vectors [t; q] (wxyz) in the target-object frame (eq:src_in_tgt). What is diffused is
-each future pose's deviation from constant-velocity extrapolation of the history: 6 numbers per
-step, the translation residual and the rotation residual as a rotation vector, divided by
+each future pose's deviation from a reference continuation of the history (`reference`: constant-velocity
+translation; the rotation held or continued at its last angular velocity, `rotation_reference`): 6 numbers
+per step, the translation residual and the rotation residual as a rotation vector, divided by
 scales fitted to the training data, one per future step k and channel (their RMS over the first
-`scale_fit_batches` training batches, kept as buffers in the checkpoint). A zero sample is constant velocity, and the
+`scale_fit_batches` training batches, kept as buffers in the checkpoint). A zero sample is the reference, and the
 diffused variable has unit scale whatever the task's speeds and the point cloud's extent. Rotations
 are rebuilt from rotation vectors, so every sample is a unit quaternion by construction (the
 paper diffuses [t; q] and renormalises q after each step). See docs/pose_model.md.
@@ -15,6 +16,8 @@ the target frame, its last increment (velocity) in residual units, and an option
 (e.g. the robot-state history). DDIM with eta = 0: a sample is a deterministic function of the
 condition and the initial noise.
 """
+
+import logging
 
 import torch
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionSinusoidalPosEmb
@@ -31,9 +34,14 @@ from ..affordance.se3 import (
 )
 from .unet import UnetSpec, make_conditional_unet
 
+logger = logging.getLogger(__name__)
+
 #: Channels of the diffused variable per future step: translation residual (3) + rotation vector (3).
 RESIDUAL_DIM = 6
 DENOISERS = ("unet", "mlp")
+#: What the rotation residual is taken against: the last rotation continued at its last angular velocity
+#: ("velocity"), or the last rotation held ("hold": objects that mostly slide keep their orientation).
+ROTATION_REFERENCES = ("velocity", "hold")  # index = the stored `rotation_reference_code`
 
 
 class PoseDenoiserMLP(nn.Module):
@@ -117,6 +125,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         history_noise_mm: float = 0.0,
         history_noise_deg: float = 0.0,
         history_noise_prob: float = 0.0,
+        rotation_reference: str = "velocity",
     ):
         super().__init__()
         from diffusers.schedulers.scheduling_ddim import DDIMScheduler
@@ -125,6 +134,13 @@ class PoseTrajectoryDiffusion(nn.Module):
             raise ValueError(f"the pose model needs a history of at least 2 poses (its velocity), got {history}.")
         if denoiser not in DENOISERS:
             raise ValueError(f"pose denoiser must be one of {DENOISERS}, got {denoiser!r}.")
+        if rotation_reference not in ROTATION_REFERENCES:
+            raise ValueError(f"rotation_reference must be one of {ROTATION_REFERENCES}, got {rotation_reference!r}.")
+        # Persistent, so the weights say which reference they were trained with; checkpoints written before
+        # the option lack it and load as "velocity" (what they used), see `_fill_rotation_reference`.
+        self.register_buffer("rotation_reference_code",
+                             torch.tensor(ROTATION_REFERENCES.index(rotation_reference), dtype=torch.long))
+        self._register_load_state_dict_pre_hook(self._fill_rotation_reference)
         self.history, self.horizon, self.extra_cond_dim = history, horizon, extra_cond_dim
         self.num_inference_steps = num_inference_steps
         self.scale_fit_batches, self.min_scale = scale_fit_batches, min_scale
@@ -158,6 +174,26 @@ class PoseTrajectoryDiffusion(nn.Module):
         )
 
     # Constant-velocity reference and residuals -------------------------------------------------------
+
+    @property
+    def rotation_reference(self) -> str:
+        return ROTATION_REFERENCES[int(self.rotation_reference_code)]
+
+    @staticmethod
+    def _fill_rotation_reference(state_dict, prefix, *args, **kwargs) -> None:
+        key = prefix + "rotation_reference_code"
+        if key not in state_dict:
+            logger.info("pose model weights without rotation_reference_code (saved before the option): "
+                        "their rotation residual is taken from constant velocity ('velocity').")
+            state_dict[key] = torch.tensor(ROTATION_REFERENCES.index("velocity"), dtype=torch.long)
+
+    def reference(self, history: Tensor) -> Tensor:
+        """(B, H, 7) the poses a zero residual means: constant-velocity translation, and the rotation
+        continued at its last angular velocity or held (`rotation_reference`)."""
+        ref = constant_velocity(history, self.horizon)
+        if self.rotation_reference == "hold":
+            ref = torch.cat([ref[..., :3], history[:, -1:, 3:].expand(-1, self.horizon, -1)], dim=-1)
+        return ref
 
     def residuals(self, future: Tensor, reference: Tensor) -> Tensor:
         """(B, H, 6) unscaled [t - t_ref, rotvec(q q_ref^-1)] of future poses against reference poses."""
@@ -245,7 +281,7 @@ class PoseTrajectoryDiffusion(nn.Module):
             noisy = torch.zeros(history.shape[0], dtype=torch.bool, device=history.device)
         mask = torch.ones(future.shape[:2], dtype=torch.bool, device=future.device) if future_mask is None \
             else future_mask.to(torch.bool)
-        raw = self.residuals(future, constant_velocity(history, self.horizon))
+        raw = self.residuals(future, self.reference(history))
         if self.training:
             self._fit_scale(raw, mask)
         x0 = raw / self.residual_scale
@@ -278,4 +314,4 @@ class PoseTrajectoryDiffusion(nn.Module):
         for t in self.scheduler.timesteps:
             ts = torch.full((shape[0],), int(t), dtype=torch.long, device=cond.device)
             x = self.scheduler.step(self.denoiser(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
-        return self.apply_residuals(x * self.residual_scale, constant_velocity(history, self.horizon))
+        return self.apply_residuals(x * self.residual_scale, self.reference(history))

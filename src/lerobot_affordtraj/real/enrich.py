@@ -48,7 +48,7 @@ from ..constants import (
     CameraKeys,
 )
 from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
-from ..progress import progress
+from ..progress import progress, quiet_dataset_writes
 from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
 
 logger = logging.getLogger(__name__)

@@ -57,7 +57,7 @@ from ...constants import (
     CameraKeys,
 )
 from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
-from ...progress import progress
+from ...progress import progress, quiet_dataset_writes
 
 logger = logging.getLogger(__name__)
 
@@ -292,7 +292,7 @@ def generate_demos(
         use_videos=False,
     )
     keys = CameraKeys(camera)
-    with progress(total=num_demos, desc=f"{task} demos", unit="demo") as bar:
+    with progress(total=num_demos, desc=f"{task} demos", unit="demo") as bar, quiet_dataset_writes():
         for s, solution, max_steps in candidates:
             if report.succeeded >= num_demos:
                 break
