@@ -48,10 +48,18 @@ def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
 
     from lerobot_affordtraj.benchmark import run_logged
 
-    script = "import time\nfrom tqdm import tqdm\nfor _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
+    script = ("import logging, time\nfrom tqdm import tqdm, trange\n"
+              "for _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
+              # LeRobot's rollout bar: leave=False and a set_postfix (a forced redraw) at every step
+              "for episode in range(3):\n"
+              "    bar = trange(100, leave=False)\n"
+              "    for i in bar:\n        bar.set_postfix({'running_success_rate': '0.0%'})\n"
+              "    bar.close()\n"
+              "    logging.warning('episode %d done', episode)\n")
     log = run_logged([sys.executable, "-c", script], tmp_path / "child.log", echo=False)
-    assert "300/300" in log
-    assert len(log.splitlines()) < 10, log
+    assert "300/300" in log and log.count("done") == 3
+    assert len(log.splitlines()) < 12, log
+    assert (tmp_path / "child.log").read_text() == log
 
 
 def test_demo_writes_do_not_draw_datasets_map_bars():

@@ -169,11 +169,31 @@ def git_commit() -> str:
         return "unknown"
 
 
+#: A tqdm bar redraw ("…| 12/100 [00:03<…") and the cursor-movement escapes tqdm writes around nested bars.
+_BAR = re.compile(r"\d+%\|.*\|\s*\d+/\d+\s*\[")
+_CURSOR = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+
+
+def collapse_progress(line: str) -> str:
+    """What a terminal would leave of one output line: of its carriage-return-separated redraws, the
+    segments that are not progress-bar redraws, then the last bar state; cursor escapes removed."""
+    segments = [seg for seg in _CURSOR.sub("", line).split("\r") if seg.strip()]
+    if not segments:
+        return ""
+    bars = [seg for seg in segments if _BAR.search(seg)]
+    kept = [seg for seg in segments if not _BAR.search(seg)]
+    if bars and segments[-1] in bars:
+        kept.append(bars[-1])
+    return " ".join(seg.strip() if seg in bars else seg.rstrip() for seg in kept)
+
+
 def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True) -> str:
     """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure.
 
-    The CLI's tqdm bars (LeRobot's training and rollout bars) write to a pipe here, so they are throttled
-    through tqdm's `TQDM_MININTERVAL` default to one line every `progress.LOG_INTERVAL_S`.
+    The CLI's tqdm bars (LeRobot's training and rollout bars) write to a pipe here: they are throttled through
+    tqdm's `TQDM_MININTERVAL` default (one redraw every `progress.LOG_INTERVAL_S`), and the redraws a bar makes
+    within one line (LeRobot's rollout bar redraws at every step through `set_postfix`) collapse to its last
+    state (`collapse_progress`), so a log holds one line per line of output, not one per update.
     """
     env = dict(os.environ if env is None else env)
     env.setdefault("TQDM_MININTERVAL", str(LOG_INTERVAL_S))
@@ -181,13 +201,17 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
         print("$ " + " ".join(cmd), flush=True)
     lines = []
     with open(log_path, "w") as log, subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, bufsize=1, env=env
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
     ) as proc:
-        for line in proc.stdout:
-            log.write(line)
-            lines.append(line)
+        for raw in proc.stdout:  # bytes, split on "\n" only: "\r" redraws stay within their line
+            line = collapse_progress(raw.decode("utf-8", errors="replace").rstrip("\n"))
+            if not line:
+                continue
+            log.write(line + "\n")
+            lines.append(line + "\n")
             if echo and "Traceback" not in line and not line.startswith(" "):
-                sys.stdout.write(line)
+                sys.stdout.write(line + "\n")
+                sys.stdout.flush()
         proc.wait()
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}); see {log_path}:\n{''.join(lines[-40:])}")
