@@ -132,7 +132,8 @@ def make_robot(tmp_path, fake_ur, gripper_server, control):
         robot.disconnect()
 
 
-def wait_for(predicate, timeout=3.0, what="condition"):
+def wait_for(predicate, timeout=30.0, what="condition"):
+    """Poll `predicate` until it holds; the timeout only bounds a hang (a fast machine returns at once)."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:

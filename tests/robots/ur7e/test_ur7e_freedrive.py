@@ -44,7 +44,7 @@ def teleop(fake_ur, commands):
     made = []
 
     def build(**overrides):
-        kwargs = {"robot_ip": fake_ur.host, "gripper_commands_path": str(commands), "state_timeout_s": 1.0}
+        kwargs = {"robot_ip": fake_ur.host, "gripper_commands_path": str(commands), "state_timeout_s": 10.0}
         cfg = AffordTrajUR7eFreedriveConfig(**{**kwargs, **overrides})
         t = make_teleoperator_from_config(cfg)
         made.append(t)
@@ -91,6 +91,9 @@ def test_hand_guided_recording_cycle(teleop, commands, make_robot, control, fake
     wait_for(lambda: t.get_action()["joint_1.pos"] == pytest.approx(q1[0]), what="the new joints")
     operator.write("c\n")
     wait_for(lambda: t.get_action()["gripper.pos"] == 1.0, what="the close command")
+    # The follower reports the joints it measures on its own RTDE stream, which may trail the teleoperator's
+    # by a cycle on a loaded machine: wait until it sees the operator's motion too.
+    wait_for(lambda: robot.get_observation()["joint_1.pos"] == pytest.approx(q1[0]), what="the follower's joints")
     sent = robot.send_action(t.get_action())
     assert [sent[k] for k in JOINTS] == pytest.approx(q1) and sent["gripper.pos"] == 1.0
     assert not control.servoJ.called
