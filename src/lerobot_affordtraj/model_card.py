@@ -16,12 +16,21 @@ DISTRIBUTION = "lerobot_policy_affordtraj"
 PAPER_TITLE = "AffordTrajDP: Dynamic Affordance-Guided Visuomotor Policy Learning for Robotic Manipulation"
 PAPER_AUTHORS = "Gaoyuan Wu and Ziyu Shan and Haoyang Du and Yuyao Jiang and Ziwei Wang"
 
-#: The paper's name of each `--policy.conditioning` value (the benchmark's method names).
-CONDITIONING_NAMES = {"dp3": "DP3", "center": "DP3 + object centre (+Center)",
-                      "contact": "DP3 + contact point (+Contact)", "traj": "DP3 + object-centre trajectory (+Traj)",
-                      "spot": "SPOT (predicted object-pose trajectory)",
-                      "afforddp": "AffordDP (contact + replayed demo trajectory)",
-                      "full": "AffordTrajDP (anchor contact + dynamic affordance trajectory)"}
+#: What each `--policy.conditioning` adds to DP3 (the paper's method names are `benchmark.METHOD_NAMES`).
+CONDITIONING_SUMMARY = {"dp3": "no affordance input", "center": "the object centre",
+                        "contact": "the anchor contact point", "traj": "the object centre carried along predicted poses",
+                        "spot": "the predicted object-pose trajectory", "afforddp": "contact + replayed demo trajectory",
+                        "full": "anchor contact + dynamic affordance trajectory"}
+
+
+def conditioning_name(conditioning: str) -> str:
+    """e.g. "AffordTrajDP (anchor contact + dynamic affordance trajectory)"."""
+    from .benchmark import METHOD_NAMES
+
+    summary = CONDITIONING_SUMMARY.get(conditioning)
+    name = METHOD_NAMES.get(conditioning, conditioning)
+    return f"{name} ({summary})" if summary else name
+
 
 TEMPLATE = """---
 {{ card_data }}
@@ -133,7 +142,7 @@ def build_model_card(config, dataset_repo_id: str | None, license: str | None = 
     training.append(("plugin version", package_version()))
     env_task = env_task or (results[0]["task"] if results else None)
     repo_id = getattr(config, "repo_id", None) or "<repo_id or local checkpoint directory>"
-    name = CONDITIONING_NAMES.get(conditioning, conditioning)
+    name = conditioning_name(conditioning)
     return ModelCard.from_template(
         card_data,
         template_str=TEMPLATE,
