@@ -51,8 +51,9 @@ def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
     script = ("import logging, time\nfrom tqdm import tqdm, trange\n"
               "for _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
               # LeRobot's rollout bar: leave=False and a set_postfix (a forced redraw) at every step
-              "for episode in range(3):\n"
-              "    bar = trange(100, leave=False)\n"
+              "outer = trange(3, desc='Stepping through eval batches')\n"
+              "for episode in outer:\n"
+              "    bar = trange(100, desc='Running rollout with at most 100 steps', leave=False)\n"
               "    for i in bar:\n        bar.set_postfix({'running_success_rate': '0.0%'})\n"
               "    bar.close()\n"
               "    logging.warning('episode %d done', episode)\n")

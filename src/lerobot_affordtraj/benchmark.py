@@ -184,22 +184,43 @@ def collapse_progress(line: str) -> str:
     kept = [seg for seg in segments if not _BAR.search(seg)]
     if bars and segments[-1] in bars:
         kept.append(bars[-1])
-    return " ".join(seg.strip() if seg in bars else seg.rstrip() for seg in kept)
+    # A message printed right after a bar was cleared starts with the clearing spaces: drop them.
+    return " ".join(seg.strip() if seg in bars or seg.startswith(" " * 20) else seg.rstrip() for seg in kept)
+
+
+def _bar_name(line: str) -> str | None:
+    """The description of a line that is nothing but one bar redraw ("Running rollout…"), else None."""
+    m = _BAR.search(line)
+    if m is None or not line.rstrip().endswith("]"):
+        return None
+    return line[: m.start()].rsplit(":", 1)[0].strip()
 
 
 def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True) -> str:
     """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure.
 
     The CLI's tqdm bars (LeRobot's training and rollout bars) write to a pipe here: they are throttled through
-    tqdm's `TQDM_MININTERVAL` default (one redraw every `progress.LOG_INTERVAL_S`), and the redraws a bar makes
-    within one line (LeRobot's rollout bar redraws at every step through `set_postfix`) collapse to its last
-    state (`collapse_progress`), so a log holds one line per line of output, not one per update.
+    tqdm's `TQDM_MININTERVAL` default (one redraw every `progress.LOG_INTERVAL_S`); the redraws a bar makes
+    within one line collapse to its last state (`collapse_progress`), and lines that are only a bar's redraw
+    (nested bars such as LeRobot's rollout bar redraw at every step through `set_postfix`, a line below the
+    outer bar) are written once per `LOG_INTERVAL_S` per bar, plus each bar's last state at the end. So a log
+    holds every message of the CLI and a bar state every 30 s, not one line per update.
     """
     env = dict(os.environ if env is None else env)
     env.setdefault("TQDM_MININTERVAL", str(LOG_INTERVAL_S))
     if echo:
         print("$ " + " ".join(cmd), flush=True)
-    lines = []
+    lines: list[str] = []
+    pending: dict[str, str] = {}  # bar name -> its latest redraw, not yet written
+    shown: dict[str, float] = {}  # bar name -> when its state was last written
+
+    def emit(line: str) -> None:
+        log.write(line + "\n")
+        lines.append(line + "\n")
+        if echo and "Traceback" not in line and not line.startswith(" "):
+            sys.stdout.write(line + "\n")
+            sys.stdout.flush()
+
     with open(log_path, "w") as log, subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
     ) as proc:
@@ -207,11 +228,19 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
             line = collapse_progress(raw.decode("utf-8", errors="replace").rstrip("\n"))
             if not line:
                 continue
-            log.write(line + "\n")
-            lines.append(line + "\n")
-            if echo and "Traceback" not in line and not line.startswith(" "):
-                sys.stdout.write(line + "\n")
-                sys.stdout.flush()
+            name = _bar_name(line)
+            if name is None:  # a message: always written
+                emit(line)
+                continue
+            now = time.monotonic()
+            if now - shown.get(name, -LOG_INTERVAL_S) >= LOG_INTERVAL_S:  # a bar: one state per interval
+                emit(line)
+                shown[name] = now
+                pending.pop(name, None)
+            else:
+                pending[name] = line
+        for line in pending.values():  # each bar's final state
+            emit(line)
         proc.wait()
     if proc.returncode != 0:
         raise RuntimeError(f"{cmd[0]} failed ({proc.returncode}); see {log_path}:\n{''.join(lines[-40:])}")
