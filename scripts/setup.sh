@@ -24,7 +24,18 @@ if [ ! -x .venv/bin/python ]; then
   echo "[setup] creating .venv with $PY"
   "$PY" -m venv .venv
 fi
-.venv/bin/python -m pip install -q --upgrade pip
-echo "[setup] installing lerobot_policy_affordtraj[$EXTRAS] (first run downloads torch, ~3 GB)"
-.venv/bin/python -m pip install -q --progress-bar off -e ".[$EXTRAS]"
+# pip's own output goes to a log (hundreds of lines on a first install); its tail is shown if it fails.
+PIP_LOG=.venv/setup-pip.log
+pip_logged() {
+  if ! .venv/bin/python -m pip "$@" >>"$PIP_LOG" 2>&1; then
+    echo "[setup] pip $* failed; last lines of $PIP_LOG:" >&2
+    tail -n 40 "$PIP_LOG" >&2
+    exit 1
+  fi
+}
+: >"$PIP_LOG"
+pip_logged install -q --upgrade pip
+echo "[setup] installing lerobot_policy_affordtraj[$EXTRAS] (first run downloads torch, ~3 GB; pip log: $PIP_LOG)"
+pip_logged install -q --progress-bar off -e ".[$EXTRAS]"
+echo "[setup] pip check: $(.venv/bin/python -m pip check 2>&1 | tail -n 1)"
 .venv/bin/python -c "import lerobot_policy_affordtraj, lerobot; print('[setup] ok: lerobot', lerobot.__version__)"

@@ -105,7 +105,7 @@ def test_two_consecutive_lerobot_eval_episodes_carry_no_state(checkpoint, tmp_pa
         "lerobot-eval",
         [f"--policy.path={checkpoint}", "--env.type=affordtraj_synthetic", "--eval.n_episodes=2",
          "--eval.batch_size=1", f"--seed={EVAL_SEED}", f"--output_dir={tmp_path / 'eval'}"],
-        tmp_path,
+        tmp_path, extra_env={"AFFORDTRAJ_LOG_LEVEL": "DEBUG"},  # each episode's anchor is logged at DEBUG
     )
     starts = ANCHOR_LOG.findall(proc.stdout + proc.stderr)
     assert len(starts) == 2, (proc.stdout + proc.stderr)[-3000:]

@@ -261,3 +261,39 @@ def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, m
     # the object `make_synthetic_dataset` returns was written, never reloaded: no episode index yet
     with pytest.raises(ValueError, match="reload it with LeRobotDataset"):
         build_memory_from_dataset(camera_dataset, "top", [SEG_BOX], ColorShapeEncoder())
+
+
+def test_fallback_warnings_are_sparse_and_counted(memory_file, caplog):
+    """Twelve episodes whose transfer falls back: a WARNING at the 1st and the 10th, with the count, not 12."""
+    _, obs = scene_observation(5)
+    holes = dict(obs, **{"observation.top_depth": torch.zeros_like(obs["observation.top_depth"])})
+    step = make_step(memory_file)
+    with caplog.at_level(logging.DEBUG, logger="lerobot_affordtraj.affordance.anchor_step"):
+        for _ in range(12):
+            step.reset()  # a new episode, as lerobot-rollout does between episodes
+            run_step(step, holes)
+    warnings = [r.getMessage() for r in caplog.records if r.levelno == logging.WARNING]
+    assert len(warnings) == 2, warnings
+    assert "1 of 1 episode starts" in warnings[0] and "10 of 10 episode starts" in warnings[1]
+    assert step.method_counts == {"memory_contact": 12} and step.transfer_fallbacks == 12
+    assert not [r for r in caplog.records if r.levelno == logging.INFO]  # per-episode lines are DEBUG
+
+
+def test_log_level_env_var_shows_debug_lines_and_rejects_typos(monkeypatch, capsys):
+    from lerobot_affordtraj.progress import configure_log_level_from_env
+
+    package = logging.getLogger("lerobot_affordtraj")
+    saved = package.level, package.propagate, list(package.handlers)
+    try:
+        monkeypatch.setenv("AFFORDTRAJ_LOG_LEVEL", "debug")
+        configure_log_level_from_env()
+        configure_log_level_from_env()  # idempotent: one handler
+        logging.getLogger("lerobot_affordtraj.affordance.anchor_step").debug("affordtraj anchor: probe")
+        assert capsys.readouterr().err.count("affordtraj anchor: probe") == 1
+        monkeypatch.setenv("AFFORDTRAJ_LOG_LEVEL", "LOUD")
+        with pytest.raises(ValueError, match="AFFORDTRAJ_LOG_LEVEL='LOUD'"):
+            configure_log_level_from_env()
+    finally:
+        package.setLevel(saved[0])
+        package.propagate = saved[1]
+        package.handlers[:] = saved[2]

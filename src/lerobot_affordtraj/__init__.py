@@ -15,6 +15,7 @@ from .processor_affordtraj import (
     AffordTrajGeometryNormalizerStep,
     make_affordtraj_pre_post_processors,
 )
+from .progress import configure_log_level_from_env
 from .real.perception_step import AffordTrajRgbdPerceptionStep  # noqa: F401  (registers the rollout RGB-D step)
 from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers --robot.type=affordtraj_a1)
 from .robots.affordtraj_ur7e import AffordTrajUR7eConfig  # noqa: F401  (registers --robot.type=affordtraj_ur7e)
@@ -26,6 +27,7 @@ from .teleoperators import (  # noqa: F401  (registers the --teleop.type=affordt
     AffordTrajUR7eFreedriveConfig,
 )
 
+configure_log_level_from_env()  # AFFORDTRAJ_LOG_LEVEL=DEBUG: per-episode detail (see progress.py)
 maybe_enable_from_env()  # AFFORDTRAJ_FAST_DATASET=1: faster lerobot-train data loading (see fast_dataset.py)
 
 __all__ = [

@@ -1,6 +1,12 @@
-"""Progress bars that stay readable in log files: the usual tqdm bar on a terminal; off a terminal (a log,
-CI, a background run) one line at most every 30 s instead of one per update."""
+"""Output that stays readable in log files.
 
+Progress bars: the usual tqdm bar on a terminal; off a terminal (a log, CI, a background run) one line at
+most every 30 s instead of one per update. Log level: LeRobot's CLIs print INFO and up; per-episode detail
+of this package (each anchor, each reused cloud) is DEBUG, shown with `AFFORDTRAJ_LOG_LEVEL=DEBUG`.
+"""
+
+import logging
+import os
 import sys
 from contextlib import contextmanager
 
@@ -8,6 +14,8 @@ from tqdm import tqdm
 
 #: Seconds between progress lines when stderr is not a terminal.
 LOG_INTERVAL_S = 30.0
+#: Environment variable: a logging level name (DEBUG, INFO, ...) for this package's loggers.
+LOG_LEVEL_ENV_VAR = "AFFORDTRAJ_LOG_LEVEL"
 
 
 def progress(iterable=None, **kwargs) -> tqdm:
@@ -33,3 +41,28 @@ def quiet_dataset_writes():
     finally:
         if was_enabled:
             ds_logging.enable_progress_bar()
+
+
+def sparse_warning_level(n: int) -> int:
+    """WARNING for the 1st, 10th, 100th, ... occurrence of a repeated warning, DEBUG for the others (a long
+    evaluation then logs a handful of lines, each with its running count)."""
+    return logging.WARNING if n >= 1 and str(n).rstrip("0") == "1" else logging.DEBUG
+
+
+def configure_log_level_from_env() -> None:
+    """Honour `AFFORDTRAJ_LOG_LEVEL`: this package's records at that level and up go to stderr through a
+    handler of their own (LeRobot's console handler drops DEBUG), in LeRobot's format."""
+    name = os.environ.get(LOG_LEVEL_ENV_VAR, "").strip().upper()
+    if not name:
+        return
+    level = logging.getLevelName(name)
+    if not isinstance(level, int):
+        raise ValueError(f"{LOG_LEVEL_ENV_VAR}={name!r} is no logging level: use DEBUG, INFO, WARNING or ERROR.")
+    package = logging.getLogger("lerobot_affordtraj")
+    if not any(getattr(h, "_affordtraj", False) for h in package.handlers):
+        handler = logging.StreamHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(asctime)s %(name)s %(message)s", "%Y-%m-%d %H:%M:%S"))
+        handler._affordtraj = True
+        package.addHandler(handler)
+    package.setLevel(level)
+    package.propagate = False  # else INFO and up would print twice (here and through LeRobot's handler)

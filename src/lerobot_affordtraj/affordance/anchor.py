@@ -16,11 +16,10 @@ Modes:
 
 Fallback: when correspondence or depth fails (too few features, no depth at the matched pixel, a contact
 that does not lie on the object's back-projected points) and
-`transfer_fallback="memory_contact"`, the retrieved entry's object-frame contact is used and a warning
-is logged; with "error" the failure is raised.
+`transfer_fallback="memory_contact"`, the retrieved entry's object-frame contact is used and `Anchor.fallback_reason` says why (the
+preprocessor step logs it); with "error" the failure is raised.
 """
 
-import logging
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,8 +28,6 @@ import torch
 from ..constants import CameraKeys
 from .memory import AffordanceMemory
 from .se3 import pose_apply, pose_inverse
-
-logger = logging.getLogger(__name__)
 
 #: Plausible median depth of a tabletop RGB-D view, metres: outside it the depth is in another unit (a
 #: millimetre image under the metres key reads as hundreds of "metres"; metres under the millimetre key as
@@ -71,6 +68,7 @@ class Anchor:
     entry: int  # retrieved memory row
     similarity: float
     method: str  # "transfer" | "memory_contact" | "medoid"
+    fallback_reason: str | None = None  # why contact transfer fell back to the memory's contact, if it did
 
 
 def project(point_world: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.ndarray) -> np.ndarray:
@@ -175,11 +173,8 @@ def estimate_anchor(
     except ValueError as err:
         if transfer_fallback == "error":
             raise
-        logger.warning(
-            "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame contact.",
-            err,
-        )
-        return Anchor(memory.contact[entry].numpy(), entry, similarity, "memory_contact")
+        # The caller logs it (the preprocessor step: first time and at 10, 100, ... with a count).
+        return Anchor(memory.contact[entry].numpy(), entry, similarity, "memory_contact", fallback_reason=str(err))
     pose = torch.as_tensor(np.asarray(object_pose), dtype=torch.float32)
     c_obj = pose_apply(pose_inverse(pose), torch.as_tensor(c_world, dtype=torch.float32)).numpy()
     return Anchor(c_obj, entry, similarity, "transfer")

@@ -25,9 +25,14 @@ it over), or, when an env has no such key, when the object pose jumps by more th
 
 The memory lives in the step's state (safetensors in the checkpoint); its task labels and encoder
 name in the step's JSON config.
+
+Logs stay short over a long evaluation: each episode start is logged at DEBUG; a contact transfer that
+falls back is a WARNING the first time and at the 10th, 100th, ... with the running count
+(`method_counts` holds how every anchor of the run was obtained).
 """
 
 import logging
+from collections import Counter
 from dataclasses import dataclass, field, fields
 from typing import Any
 
@@ -46,6 +51,7 @@ from ..constants import (
     OBS_OBJECT_POSE,
     OBS_TARGET_POSE,
 )
+from ..progress import sparse_warning_level
 from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, RGBDView, batched, estimate_anchor, rgbd_view
 from .memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
 from .se3 import check_pose, pose_apply, pose_compose
@@ -110,6 +116,8 @@ class AffordTrajAnchorStep(ProcessorStep):
             raise ValueError(f"affordtraj_anchor.transfer_fallback={self.transfer_fallback!r}: use {TRANSFER_FALLBACKS}.")
         self.memory = AffordanceMemory(tasks=list(self.memory_tasks), encoder=self.memory_encoder)
         self._encoder = self._matcher = None
+        self.method_counts: Counter[str] = Counter()  # anchors of this run by method (not reset per episode)
+        self.transfer_fallbacks = 0
         self.reset()
 
     # ----- state -----
@@ -253,6 +261,9 @@ class AffordTrajAnchorStep(ProcessorStep):
             self.memory, task, pose[b].numpy(), view, encoder, matcher, self.mode, self.transfer_fallback
         )
         self._anchors[b] = anchor
+        self.method_counts[anchor.method] += 1
+        if anchor.fallback_reason is not None:
+            self._log_fallback(anchor.fallback_reason)
         if self.produce_replay and int(self.memory.motion_length[anchor.entry]) < 2:
             raise ValueError(
                 f"affordtraj_anchor (AffordDP replay): memory entry {anchor.entry} holds no demo motion. Rebuild "
@@ -260,11 +271,22 @@ class AffordTrajAnchorStep(ProcessorStep):
                 "--motion_dataset.root=<its root>` (the dataset with every frame's observation.object_pose)."
             )
         c_world = pose_apply(pose[b], torch.as_tensor(anchor.contact_in_object, dtype=torch.float32))
-        logger.info(
+        logger.debug(
             "affordtraj anchor: episode start env=%d task=%r entry=%d similarity=%.3f method=%s "
             "contact=[%.4f, %.4f, %.4f] first_pose=[%s]",
             b, task, anchor.entry, anchor.similarity, anchor.method, *c_world.tolist(),
             ", ".join(f"{v:.4f}" for v in pose[b].tolist()),
+        )
+
+    def _log_fallback(self, reason: str) -> None:
+        """WARNING at the 1st, 10th, 100th, ... fallback of the run (with the count), DEBUG otherwise."""
+        self.transfer_fallbacks += 1
+        n, starts = self.transfer_fallbacks, sum(self.method_counts.values())
+        logger.log(
+            sparse_warning_level(n),
+            "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame contact. "
+            "Fallbacks so far: %d of %d episode starts (warned again at 10, 100, ...; each one at DEBUG).",
+            reason, n, starts,
         )
 
     def _view(self, obs: dict, b: int) -> RGBDView:

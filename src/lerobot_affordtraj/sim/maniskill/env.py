@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ...pointcloud import EmptyCloudError
+from ...progress import sparse_warning_level
 from .observation import camera_rgb, maniskill_frame
 from .tasks import (
     FRAME_PIXELS,
@@ -215,9 +216,10 @@ class ManiSkillEnv(gym.Env):
                 raise
             self._empty_cloud_frames += 1
             tcp = self.maniskill_env.agent.tcp.pose.p.reshape(-1).tolist()
-            logger.warning(
-                "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this episode; "
-                "TCP at [%s]).", self.task, self._elapsed, err, self._empty_cloud_frames,
+            logger.log(
+                sparse_warning_level(self._empty_cloud_frames),
+                "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this episode, "
+                "warned at the 1st, 10th, 100th ...; TCP at [%s]).", self.task, self._elapsed, err, self._empty_cloud_frames,
                 ", ".join(f"{v:.3f}" for v in tcp),
             )
             frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, cloud=self._last_cloud, **kwargs)
