@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from lerobot_affordtraj.cli.maniskill_demos import ALL_TASKS
+from lerobot_affordtraj.sim.maniskill.tasks import ALL_TASKS
 from lerobot_affordtraj.sim.maniskill.demos import generate_demos
 
 

@@ -26,6 +26,7 @@ import numpy as np
 
 from .fast_dataset import ENV_VAR
 from .progress import LOG_INTERVAL_S
+from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
 
 logger = logging.getLogger(__name__)
 
@@ -41,7 +42,7 @@ PAPER_RESULTS = {
              "StackCube-v1": (92.0, 8.7), "PokeCube-v1": (96.7, 3.3), "PushCube-v1": (100.0, 0.0)},
 }
 #: The paper's column order.
-TASK_ORDER = ("PickCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "StackCube-v1", "PokeCube-v1", "PushCube-v1")
+TASK_ORDER = ALL_TASKS  # the paper's table order (each task file's `table_order`)
 METHOD_NAMES = {"dp3": "DP3", "center": "+Center", "contact": "+Contact", "traj": "+Traj", "spot": "SPOT",
                 "afforddp": "AffordDP", "full": "AffordTrajDP"}
 #: CPU protocol (small preset, 1 training seed): evaluation episodes per task; Peg and Plug fail slowly
@@ -113,8 +114,6 @@ def mcnemar_exact(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
     """The concrete per-task values of `settings` (defaults of the CPU protocol filled in)."""
-    from .sim.maniskill.demos import PAPER_DEMO_COUNTS
-
     return {
         "num_demos": settings.num_demos or PAPER_DEMO_COUNTS[task],
         "steps": settings.steps or CPU_STEPS[task],
@@ -380,11 +379,9 @@ def run_benchmark(tasks: list[str], methods: list[str], seeds: list[int], settin
                   output_dir: Path, results: Path) -> list[dict]:
     """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it finishes."""
     from .configuration_affordtraj import CONDITIONING_MODES
-    from .sim.maniskill.demos import CONTACT_EVENTS
-
     for task in tasks:
-        if task not in CONTACT_EVENTS:
-            raise ValueError(f"--tasks: {task!r} has no demonstrator; choose from {sorted(CONTACT_EVENTS)}.")
+        if task not in TASKS:
+            raise ValueError(f"--tasks: {task!r} is not a task; choose from {list(TASKS)}.")
     for method in methods:
         if method not in CONDITIONING_MODES:
             raise ValueError(f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}.")

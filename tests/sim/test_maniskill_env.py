@@ -22,7 +22,7 @@ from lerobot_affordtraj.sim.maniskill import env as env_module
 from lerobot_affordtraj.sim.maniskill import observation
 from lerobot_affordtraj.sim.maniskill.config import ManiSkillEnvConfig
 from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
-from lerobot_affordtraj.sim.maniskill.solutions import PushCubeSolution
+from lerobot_affordtraj.sim.maniskill.tasks.push_cube import PushCubeSolution
 
 NUM_POINTS = 256
 

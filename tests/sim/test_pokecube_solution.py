@@ -9,7 +9,8 @@ import gymnasium as gym
 import mani_skill.envs  # noqa: F401  (registers the ManiSkill gym ids)
 
 from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
-from lerobot_affordtraj.sim.maniskill.solutions import PokeCubeSolution, run_scripted_episode
+from lerobot_affordtraj.sim.maniskill.solutions import run_scripted_episode
+from lerobot_affordtraj.sim.maniskill.tasks.poke_cube import PokeCubeSolution
 
 
 def test_pokecube_solution_succeeds_on_most_seeds():

@@ -15,17 +15,15 @@ from pathlib import Path
 
 import draccus
 
-from ..sim.maniskill.solutions.planned import PLANNED_TASKS
+from ..sim.maniskill.tasks import ALL_TASKS, PLANNED_TASKS
 from .help_text import documented
-
-ALL_TASKS = ("PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "PushCube-v1", "PokeCube-v1")
 
 
 @documented
 @dataclass
 class DemosConfig:
     """Args:
-    task: A ManiSkill task id, or "all" (all six tasks, into <root>/<task>).
+    task: A ManiSkill task id, or "all" (every task, into <root>/<task>).
     num_demos: Successful demos per task (None: the paper's count, 30 or 50).
     root: Output dataset directory (must not exist); with task=all, the parent directory.
     seed: First seed of the scripted tasks (demo i tries seed + i, skipping failures, all recorded); the

@@ -17,12 +17,12 @@ Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_name
 poses / contact points; the last pose repeats past the episode end), `action`. fps = 20 (ManiSkill's
 control frequency).
 
-Contact label (per task, `CONTACT_EVENTS`, `contact_step`, `tool_point`): the point of the object's surface
+Contact label (per task, the spec's `contact_event`, `contact_step`, `tool_point`): the point of the object's surface
 where the demonstrator first touches it. At the contact step — "grasp" tasks (PickCube, StackCube,
 PegInsertionSide, PlugCharger): the first step the gripper closes; "push" (PushCube) and "poke" (PokeCube):
 the first step the object has moved 2 mm — the touching point is taken (grasp: the left finger's pad, i.e.
-the TCP moved along the fingers' closing axis by the left finger's opening; push: the TCP; poke: the peg
-head, the tool's tip) and replaced by the nearest point of the object's collision mesh (in the object
+the TCP moved along the fingers' closing axis by the left finger's opening; push: the TCP; poke: the head
+of the spec's `tool_actor`) and replaced by the nearest point of the object's collision mesh (in the object
 frame, `affordance.labels.nearest_surface_point`). That surface point is carried with the object through
 the whole episode, so every frame's label is the same object-fixed point on the object's surface (a grasp
 label is the face the left pad closes on, not the cube's centre).
@@ -58,29 +58,11 @@ from ...constants import (
 )
 from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
 from ...progress import progress, quiet_dataset_writes
+from .tasks import get_task_spec
 
 logger = logging.getLogger(__name__)
 
-#: How each task's contact label is taken (module docstring).
-CONTACT_EVENTS = {
-    "PickCube-v1": "grasp",
-    "StackCube-v1": "grasp",
-    "PegInsertionSide-v1": "grasp",
-    "PlugCharger-v1": "grasp",
-    "PushCube-v1": "push",
-    "PokeCube-v1": "poke",
-}
-#: What the touching point of each event is (`tool_point`); the label is the object surface point nearest it.
-CONTACT_TOOLS = {"grasp": "left finger pad", "push": "TCP", "poke": "peg head"}
-#: Demo counts of the paper.
-PAPER_DEMO_COUNTS = {
-    "PickCube-v1": 30,
-    "StackCube-v1": 30,
-    "PokeCube-v1": 30,
-    "PushCube-v1": 30,
-    "PegInsertionSide-v1": 50,
-    "PlugCharger-v1": 50,
-}
+#: Object displacement (m) that marks the contact step of push / poke tasks.
 MOVED = 0.002
 
 
@@ -109,17 +91,18 @@ class DemoReport:
     planner: dict | None = None
 
 
-def tool_point(env, task: str, frame: dict, spec) -> np.ndarray:
+def tool_point(env, frame: dict, spec) -> np.ndarray:
     """The demonstrator's touching point this step (module docstring): the left finger pad, the TCP, or
-    PokeCube's peg head, (3,) world metres."""
+    the head of the spec's tool, (3,) world metres."""
     base = env.maniskill_env
-    if CONTACT_EVENTS[task] == "poke":
-        peg = np.asarray(base.peg.pose.raw_pose.detach().cpu().numpy()).reshape(7)
-        return from_object_frame(peg, np.array([base.peg_half_length, 0.0, 0.0]))
+    if spec.contact_event == "poke":
+        tool = getattr(base, spec.tool_actor)
+        pose = np.asarray(tool.pose.raw_pose.detach().cpu().numpy()).reshape(7)
+        return from_object_frame(pose, np.array([getattr(base, f"{spec.tool_actor}_half_length"), 0.0, 0.0]))
     names = list(spec.state_names)
     i = names.index("tcp_x")
     tcp = np.asarray(frame["agent_pos"][i : i + 3], np.float64)
-    if CONTACT_EVENTS[task] != "grasp":
+    if spec.contact_event != "grasp":
         return tcp
     finger = base.agent.finger1_link.pose.to_transformation_matrix().detach().cpu().numpy().reshape(4, 4)
     closing_axis = finger[:3, 1]  # the left finger opens along its link's +y
@@ -152,7 +135,7 @@ def object_surface(env, spec) -> np.ndarray:
 
 def contact_step(task: str, actions: np.ndarray, poses: np.ndarray) -> int:
     """Index of the contact event (module docstring), or -1 when it never happens."""
-    if CONTACT_EVENTS[task] == "grasp":
+    if get_task_spec(task).contact_event == "grasp":
         closing = np.flatnonzero(actions[:, -1] < 0)
         return int(closing[0]) if closing.size else -1
     moved = np.flatnonzero(np.linalg.norm(poses[:, :3] - poses[0, :3], axis=1) > MOVED)
@@ -173,7 +156,7 @@ def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
         action = solution.act(env)
         frames.append(frame)
         actions.append(action)
-        tools.append(tool_point(env, env.task, frame, env.task_spec))
+        tools.append(tool_point(env, frame, env.task_spec))
         try:
             frame, _, terminated, truncated, info = env.step(action)
         except ValueError as err:
@@ -192,7 +175,7 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
     poses = np.stack([f["object_pose"] for f in frames]).astype(np.float64)
     k = contact_step(task, actions, poses)
     if k < 0:
-        raise NoContactError(f"{task}: the demo has no contact event ({CONTACT_EVENTS[task]}).")
+        raise NoContactError(f"{task}: the demo has no contact event ({get_task_spec(task).contact_event}).")
     contacts = object_fixed_contacts(poses, episode["tools"][k], k, surface=episode.get("surface"))
     out = []
     for t, f in enumerate(frames):
@@ -216,29 +199,25 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
 
 def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
     """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
-    from .solutions import SOLUTIONS
-    from .solutions.planned import EXPECTED_YIELD, PLANNED_TASKS, ReplaySolution, plan_and_convert
-    from .tasks import get_task_spec
+    from .solutions.planned import ReplaySolution, plan_and_convert
 
     spec = get_task_spec(task)
-    if task in SOLUTIONS:
-        solution = SOLUTIONS[task]()
+    if spec.demonstrator == "scripted":
+        solution = spec.scripted_solution()
         cap = spec.max_episode_steps
         return cap, ((s, solution, cap) for s in range(seed, seed + max_attempts))
-    if task in PLANNED_TASKS:
+    if spec.demonstrator == "planned":
         if seed != 0:
             raise ValueError(f"{task}: ManiSkill's motion planner always starts at seed 0; got seed={seed}.")
         t0 = time.perf_counter()
-        num_plans = min(int(np.ceil(num_demos / EXPECTED_YIELD[task])) + 2, max_attempts)
+        num_plans = min(int(np.ceil(num_demos / spec.planner_yield)) + 2, max_attempts)
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
         logger.info("%s: planner %s, conversion %s", task, report.planner["planner"], report.planner["conversion"])
         cap = max([spec.max_episode_steps, *(len(a) for a in planned.actions.values())])
         return cap, ((s, ReplaySolution(a), len(a)) for s, a in sorted(planned.actions.items()))
-    raise ValueError(
-        f"no demonstrator for {task!r}; scripted: {sorted(SOLUTIONS)}, motion planning: {list(PLANNED_TASKS)}."
-    )
+    raise AssertionError(f"{task}: unknown demonstrator {spec.demonstrator!r}")  # the spec validates it
 
 
 def generate_demos(
@@ -255,20 +234,19 @@ def generate_demos(
 
     Scripted tasks: seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`,
     default 2 x num_demos). Planned tasks: enough successful plans (seeds from 0) to expect `num_demos`
-    after conversion and replay (`EXPECTED_YIELD`), at most `max_attempts`; each is recorded in turn.
+    after conversion and replay (the spec's `planner_yield`), at most `max_attempts`; each is recorded in turn.
     Failed seeds are reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     from .env import ManiSkillEnv
 
-    if task not in CONTACT_EVENTS:
-        raise ValueError(f"no demonstrator for {task!r}; tasks with one: {sorted(CONTACT_EVENTS)}.")
+    spec = get_task_spec(task)  # ValueError naming the known tasks
     root, memory_root = Path(root), Path(f"{root}_memory")
     for path in (root, memory_root, Path(f"{root}_planner")):
         if path.exists():
             raise FileExistsError(f"{path} exists; demo generation never writes into an existing directory.")
-    num_demos = num_demos or PAPER_DEMO_COUNTS[task]
+    num_demos = num_demos or spec.paper_demo_count
     max_attempts = max_attempts or 2 * num_demos
     report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
     step_cap, candidates = demo_candidates(task, num_demos, seed, max_attempts, root, report)
@@ -352,8 +330,8 @@ def generate_demos(
         "camera": camera,
         "camera_size": env.camera_size,
         "source_segmentation_id": source_id,
-        "contact_event": CONTACT_EVENTS[task],
-        "contact_label": f"object surface point nearest the {CONTACT_TOOLS[CONTACT_EVENTS[task]]} at the contact step",
+        "contact_event": spec.contact_event,
+        "contact_label": f"object surface point nearest the {spec.contact_tool} at the contact step",
         "demo_seeds": report.seeds,
         "failed_seeds": report.failed_seeds,
         "report": asdict(report),

@@ -1,28 +1,8 @@
-"""Scripted solutions on ManiSkill's end-effector controllers (no motion planner, no mplib).
-
-They read the simulator's ground-truth poses, so they are for generating demonstrations and for
-checking tasks, not for evaluation.
+"""Demonstrators. Scripted solutions (a `ScriptedSolution` per task, in `tasks/<task>.py`) run on
+ManiSkill's end-effector controllers and read the simulator's ground-truth poses, so they generate
+demonstrations and check tasks, never evaluate; `planned.py` wraps ManiSkill's own motion planner.
 """
 
-from .scripted import (
-    PickCubeSolution,
-    PokeCubeSolution,
-    PushCubeSolution,
-    ScriptedSolution,
-    run_scripted_episode,
-)
+from .scripted import ScriptedSolution, run_scripted_episode
 
-__all__ = [
-    "SOLUTIONS",
-    "PickCubeSolution",
-    "PokeCubeSolution",
-    "PushCubeSolution",
-    "ScriptedSolution",
-    "run_scripted_episode",
-]
-
-SOLUTIONS = {
-    "PickCube-v1": PickCubeSolution,
-    "PokeCube-v1": PokeCubeSolution,
-    "PushCube-v1": PushCubeSolution,
-}
+__all__ = ["ScriptedSolution", "run_scripted_episode"]

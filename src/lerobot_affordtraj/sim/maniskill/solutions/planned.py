@@ -28,18 +28,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..tasks import PLANNED_TASKS
+
 logger = logging.getLogger(__name__)
 
-#: Tasks with a ManiSkill motion-planning solution that we use (Pick and Push have scripted ones here).
-PLANNED_TASKS = ("StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1")
 #: Pinned numpy-1 stack for mplib 0.1.1.
 PLANNER_OVERLAY_PACKAGES = ("numpy==1.26.4", "scipy==1.14.1")
 #: The planner's own control mode (its demos need no conversion in it).
 PLANNER_CONTROL_MODE = "pd_joint_pos"
-#: Expected fraction of successful plans that end as recorded demos (conversion, then the open-loop replay),
-#: used to size the plan. Measured: Stack 34/34 converted, 30/33 replayed; Peg 14/16 converted, 10/10
-#: replayed; Plug (pd_joint_pos, no conversion) 17/21 replayed.
-EXPECTED_YIELD = {"StackCube-v1": 0.85, "PegInsertionSide-v1": 0.8, "PlugCharger-v1": 0.75}
+
 
 
 def default_overlay_dir() -> Path:
