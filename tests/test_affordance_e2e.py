@@ -71,14 +71,14 @@ obs, _ = env.reset(seed=4242)
 for t in range(3):
     raw = {k: (v[None] if not isinstance(v, dict) else {c: i[None] for c, i in v.items()}) for k, v in obs.items()}
     batch = pre({**preprocess_observation(raw), "task": [env.task_description]})
-    action = post(policy.select_action(batch))[0].numpy()
+    action, tau = policy.select_action_and_trajectory(batch)
+    action = post(action)[0].numpy()
     assert np.isfinite(action).all()
     obs, *_ = env.step(action)
 anchor = next(s for s in pre.steps if type(s).__name__ == "AffordTrajAnchorStep").anchors[0]
 scene = SyntheticScene.sample(np.random.default_rng(4242))
 from lerobot_affordtraj.affordance.se3 import pose_apply
 c = pose_apply(torch.tensor(scene.pose(0), dtype=torch.float32), torch.tensor(anchor.contact_in_object))
-tau = policy.model.last_trajectory
 print(f"RESULT method={anchor.method} error_mm={np.linalg.norm(c.numpy() - scene.contact(0)) * 1000:.3f} "
       f"tau_shape={tuple(tau.shape)} tau_finite={bool(torch.isfinite(tau).all())}")
 """

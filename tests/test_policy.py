@@ -73,6 +73,24 @@ def test_select_action_chunks_16_predicted_8_executed(synthetic_dataset, monkeyp
     assert all(len(policy._queues[k]) == 2 for k in policy.input_keys)
 
 
+def test_select_action_and_trajectory_returns_the_chunks_tau(synthetic_dataset):
+    """The trajectory comes back with the action (no side channel): one tau per chunk, the same actions as
+    `select_action` under the same seed, and None for a conditioning without a trajectory."""
+    policy, pre, _ = make_tiny_policy(synthetic_dataset)
+    frames = [pre(frame_observation(synthetic_dataset, i)) for i in range(10)]
+    torch.manual_seed(0)
+    plain = [policy.select_action(f) for f in frames]
+    policy.reset()
+    torch.manual_seed(0)
+    traced = [policy.select_action_and_trajectory(f) for f in frames]
+    for a, (b, tau) in zip(plain, traced, strict=True):
+        torch.testing.assert_close(a, b, atol=0, rtol=0)
+        assert tau.shape == (1, policy.config.affordance_horizon, 3) and torch.isfinite(tau).all()
+    assert all(traced[i][1] is traced[0][1] for i in range(8)) and traced[8][1] is not traced[0][1]
+    dp3, pre3, _ = make_tiny_policy(synthetic_dataset, conditioning="dp3")
+    assert dp3.select_action_and_trajectory(pre3(frame_observation(synthetic_dataset, 0)))[1] is None
+
+
 def test_predict_action_chunk_and_reset(synthetic_dataset):
     policy, pre, _ = make_tiny_policy(synthetic_dataset)
     obs = pre(frame_observation(synthetic_dataset, 3))

@@ -107,14 +107,15 @@ class AffordTrajPolicy(PreTrainedPolicy):
         """Clear the observation history and the queued actions (call at every episode start)."""
         self._queues = {key: deque(maxlen=self.config.n_obs_steps) for key in self.input_keys}
         self._queues[ACTION] = deque(maxlen=self.config.n_action_steps)
+        self._chunk_trajectory: Tensor | None = None
 
     def _push_observation(self, batch: dict[str, Tensor]) -> None:
         check_inputs(self.config, batch, time_dim=False)
         populate_queues(self._queues, {key: batch[key] for key in self.input_keys})
 
-    def _predict_from_history(self, noise: Tensor | None) -> Tensor:
+    def _predict_from_history(self, noise: Tensor | None) -> tuple[Tensor, Tensor | None]:
         stacked = {key: torch.stack(list(self._queues[key]), dim=1) for key in self.input_keys}
-        return self.model.generate_actions(stacked, noise=noise)
+        return self.model.generate_actions_and_trajectory(stacked, noise=noise)
 
     @torch.no_grad()
     def predict_action_chunk(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
@@ -129,7 +130,7 @@ class AffordTrajPolicy(PreTrainedPolicy):
         """
         self.eval()
         self._push_observation(batch)
-        return self._predict_from_history(noise)
+        return self._predict_from_history(noise)[0]
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
@@ -138,12 +139,21 @@ class AffordTrajPolicy(PreTrainedPolicy):
         The model samples `horizon` actions from the last `n_obs_steps` observations and the first
         `n_action_steps` of them (starting at the current step) are executed before it samples again.
         """
+        return self.select_action_and_trajectory(batch, noise)[0]
+
+    @torch.no_grad()
+    def select_action_and_trajectory(
+        self, batch: dict[str, Tensor], noise: Tensor | None = None
+    ) -> tuple[Tensor, Tensor | None]:
+        """`select_action`, with the trajectory the current chunk was sampled from: (B, H, 3) tau in
+        normalized point-cloud coordinates (the geometry step's `unnormalize_points` gives metres), or None
+        for conditionings without one. For pictures and logs (`affordtraj-show`)."""
         self.eval()
         self._push_observation(batch)
         if len(self._queues[ACTION]) == 0:
-            actions = self._predict_from_history(noise)
+            actions, self._chunk_trajectory = self._predict_from_history(noise)
             self._queues[ACTION].extend(actions.transpose(0, 1))
-        return self._queues[ACTION].popleft()
+        return self._queues[ACTION].popleft(), self._chunk_trajectory
 
     def forward(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict]:
         """Training loss on a batch with time dims: obs (B, n_obs_steps, ...), action (B, horizon, A)."""
@@ -234,7 +244,6 @@ class AffordTrajModel(nn.Module):
 
         self.trajectory_encoder = None
         self.pose_model = None
-        self.last_trajectory: Tensor | None = None
         traj_dim = 0
         if spec.has_pose_model:
             self.pose_model = PoseTrajectoryDiffusion(
@@ -287,7 +296,7 @@ class AffordTrajModel(nn.Module):
         )
         self.noise_scheduler = make_noise_scheduler(config)
 
-    def encode_observations(self, batch: dict[str, Tensor]) -> Tensor:
+    def encode_observations(self, batch: dict[str, Tensor], trajectory: Tensor | None = None) -> Tensor:
         """Global conditioning (B, global_cond_dim) from normalized observations with time dims.
 
         Args:
@@ -295,6 +304,8 @@ class AffordTrajModel(nn.Module):
                 conditioning "…contact_point"/"…object_center" (B, T, 3), "…object_pose" and
                 "…target_pose" (B, T, 7), in training "…object_pose_trajectory" (B, T, H, 7); AffordDP
                 "…initial_object_pose" (B, T, 7) and "…affordance_trajectory" (B, T, H, 3).
+            trajectory: The conditioning trajectory (B, H, D) when the caller already has it
+                (`generate_actions_and_trajectory`); None computes it (`trajectory`).
         """
         points = batch[OBS_POINTCLOUD]
         b = points.shape[0]
@@ -309,9 +320,7 @@ class AffordTrajModel(nn.Module):
         # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
         cond = torch.cat(features, dim=-1).reshape(b, -1)
         if self.trajectory_encoder is not None:
-            trajectory = self.trajectory(batch)
-            if not self.training:  # kept for pictures and logs (`affordtraj-show`), normalized coordinates
-                self.last_trajectory = trajectory.detach()
+            trajectory = self.trajectory(batch) if trajectory is None else trajectory
             cond = torch.cat([cond, self.trajectory_encoder(trajectory)], dim=-1)
         return cond
 
@@ -401,9 +410,17 @@ class AffordTrajModel(nn.Module):
 
     def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
         """(B, n_action_steps, A) normalized actions from observations with time dims (B, n_obs_steps, ...)."""
-        actions = self.conditional_sample(self.encode_observations(batch), noise=noise)
+        return self.generate_actions_and_trajectory(batch, noise)[0]
+
+    def generate_actions_and_trajectory(
+        self, batch: dict[str, Tensor], noise: Tensor | None = None
+    ) -> tuple[Tensor, Tensor | None]:
+        """The actions of `generate_actions` and the trajectory they were conditioned on: (B, H, 3) tau
+        (normalized point-cloud coordinates; (B, H, D) for other trajectory conditionings), None without one."""
+        trajectory = self.trajectory(batch) if self.trajectory_encoder is not None else None
+        actions = self.conditional_sample(self.encode_observations(batch, trajectory), noise=noise)
         start = self.config.n_obs_steps - 1
-        return actions[:, start : start + self.config.n_action_steps]
+        return actions[:, start : start + self.config.n_action_steps], trajectory
 
     def compute_loss(self, batch: dict[str, Tensor]) -> tuple[Tensor, dict[str, float]]:
         """Denoising loss: MSE to the noise ("epsilon") or to the clean actions ("sample"), plus the

@@ -111,15 +111,12 @@ class PolicyTracer:
         """(action (A,), c (3,) or None, tau (H, 3) or None) for one raw observation (batch 1)."""
         batch = self.pre(observation)
         with torch.inference_mode():
-            action = self.post(self.policy.select_action(batch))
-        centre, scale = self.geometry.xyz_centre_and_scale()
+            action, tau = self.policy.select_action_and_trajectory(batch)
+            action = self.post(action)
+        metres = self.geometry.unnormalize_points
         contact = batch.get(OBS_CONTACT_POINT)
-        contact = None if contact is None else (contact.reshape(-1, 3)[0].cpu() * scale + centre).numpy()
-        tau = self.policy.model.last_trajectory
-        if tau is not None and tau.shape[-1] == 3:
-            tau = (tau[0].cpu() * scale + centre).numpy()
-        else:
-            tau = None
+        contact = None if contact is None else metres(contact.reshape(-1, 3)[0].cpu()).numpy()
+        tau = metres(tau[0].cpu()).numpy() if tau is not None and tau.shape[-1] == 3 else None
         return action[0].cpu().numpy(), contact, tau
 
 

@@ -161,7 +161,7 @@ def agent_state(raw_obs: dict, spec: ManiSkillTaskSpec) -> np.ndarray:
     if state.shape != (spec.state_dim,):
         raise ValueError(
             f"maniskill_frame: state of {spec.env_id} has {state.shape[0]} entries, the spec names "
-            f"{spec.state_dim}; fix `extra_state_names` in tasks.py."
+            f"{spec.state_dim}; fix `extra_state_names` in the task's file (sim/maniskill/tasks/)."
         )
     return state
 

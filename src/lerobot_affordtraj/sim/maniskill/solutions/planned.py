@@ -11,7 +11,7 @@ Three stages, each one's losses reported by seed (`PlannedDemos`):
 2. **convert** — `python -m mani_skill.trajectory.replay_trajectory -c <control mode> -o none --save-traj`
    re-expresses the joint-space demos in the evaluation control mode (pd_ee_delta_pos for StackCube,
    pd_ee_delta_pose for PegInsertionSide). It replays each one and keeps only those that still succeed.
-   PlugCharger is evaluated in the planner's own pd_joint_pos (`tasks.py` says why): no conversion.
+   PlugCharger is evaluated in the planner's own pd_joint_pos (docs/design/maniskill_tasks.md says why): no conversion.
 3. **record** — `ReplaySolution` plays one converted action sequence open loop in our `ManiSkillEnv`, from
    the same seed (the initial state is identical: the `panda` and `panda_wristcam` robots differ only in the
    wrist camera; `tests/sim/test_planned_demos.py` checks it), and `demos.generate_demos` records it with
