@@ -32,19 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..affordance.labels import future_indices, object_fixed_contacts
+from ..affordance.labels import label_frames, memory_frame, object_fixed_contacts
 from ..cameras.records import read_camera_records
 from ..constants import (
     ACTION,
-    OBS_AFFORDANCE_TRAJECTORY,
-    OBS_CONTACT_POINT,
-    OBS_INITIAL_OBJECT_POSE,
-    OBS_OBJECT_CENTER,
-    OBS_OBJECT_POSE,
-    OBS_OBJECT_POSE_TRAJECTORY,
-    OBS_POINTCLOUD,
     OBS_STATE,
-    OBS_TARGET_POSE,
     CameraKeys,
 )
 from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
@@ -197,77 +189,61 @@ def enrich_dataset(
     obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)
     report, t0 = EnrichReport(episodes=src.meta.total_episodes), time.perf_counter()
     episode_index = np.asarray(src.hf_dataset["episode_index"])
-    for ep in progress(range(src.meta.total_episodes), desc="affordtraj-enrich", unit="episode"):
-        rows = np.flatnonzero(episode_index == ep)
-        obj.reset()
-        if target is not None:
-            target.reset()
-        frames, first = [], None
-        try:
-            for i in rows:
-                item = src[int(i)]
-                rgb = _rgb_uint8(item[keys.image])
-                depth_m = np.asarray(item[depth_key], dtype=np.float32).reshape(h, w) / 1000.0
-                seen = obj(rgb, depth_m)
-                tgt = target(rgb, depth_m)["object_pose"] if target is not None else None
-                if first is None:
-                    first = {"rgb": rgb, "depth": depth_m, "mask": obj.first_mask}
-                frames.append(
-                    {
-                        "cloud": seen["pointcloud"],
-                        "pose": seen["object_pose"],
-                        "target": tgt,
-                        "state": np.asarray(item[OBS_STATE], np.float32),
-                        "action": np.asarray(item[ACTION], np.float32),
-                        "task": item["task"],
-                    }
-                )
-        except ObjectLostError as err:
-            report.skipped[ep] = f"object lost at frame {len(frames)}: {err}"
-            logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
-            continue
-        actions = np.stack([f["action"] for f in frames])
-        closing = np.flatnonzero(actions[:, grip_col] > grasp_threshold)
-        if closing.size == 0:
-            report.skipped[ep] = f"the gripper is never commanded closed ({GRIPPER_NAME} > {grasp_threshold})"
-            logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
-            continue
-        k = int(closing[0])
-        poses = np.stack([f["pose"] for f in frames]).astype(np.float64)
-        contacts = object_fixed_contacts(poses, frames[k]["state"][tcp_cols], k)
-        for t, f in enumerate(frames):
-            future = future_indices(t, len(frames), horizon)
-            out.add_frame(
-                {
-                    OBS_POINTCLOUD: f["cloud"].astype(np.float32),
-                    OBS_STATE: f["state"][keep],
-                    OBS_OBJECT_POSE: f["pose"],
-                    OBS_INITIAL_OBJECT_POSE: frames[0]["pose"].astype(np.float32),
-                    OBS_TARGET_POSE: (f["target"] if f["target"] is not None else frames[0]["pose"]).astype(np.float32),
-                    OBS_OBJECT_CENTER: f["pose"][:3].astype(np.float32),
-                    OBS_CONTACT_POINT: contacts[t].astype(np.float32),
-                    OBS_OBJECT_POSE_TRAJECTORY: poses[future].astype(np.float32),
-                    OBS_AFFORDANCE_TRAJECTORY: contacts[future].astype(np.float32),
-                    ACTION: f["action"],
-                    "task": f["task"],
-                }
+    with quiet_dataset_writes():  # each save_episode draws two `datasets` Map bars
+        for ep in progress(range(src.meta.total_episodes), desc="affordtraj-enrich", unit="episode"):
+            rows = np.flatnonzero(episode_index == ep)
+            obj.reset()
+            if target is not None:
+                target.reset()
+            frames, first = [], None
+            try:
+                for i in rows:
+                    item = src[int(i)]
+                    rgb = _rgb_uint8(item[keys.image])
+                    depth_m = np.asarray(item[depth_key], dtype=np.float32).reshape(h, w) / 1000.0
+                    seen = obj(rgb, depth_m)
+                    tgt = target(rgb, depth_m)["object_pose"] if target is not None else None
+                    if first is None:
+                        first = {"rgb": rgb, "depth": depth_m, "mask": obj.first_mask}
+                    frames.append(
+                        {
+                            "cloud": seen["pointcloud"],
+                            "pose": seen["object_pose"],
+                            "target": tgt,
+                            "state": np.asarray(item[OBS_STATE], np.float32),
+                            "action": np.asarray(item[ACTION], np.float32),
+                            "task": item["task"],
+                        }
+                    )
+            except ObjectLostError as err:
+                report.skipped[ep] = f"object lost at frame {len(frames)}: {err}"
+                logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
+                continue
+            actions = np.stack([f["action"] for f in frames])
+            closing = np.flatnonzero(actions[:, grip_col] > grasp_threshold)
+            if closing.size == 0:
+                report.skipped[ep] = f"the gripper is never commanded closed ({GRIPPER_NAME} > {grasp_threshold})"
+                logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
+                continue
+            k = int(closing[0])
+            poses = np.stack([f["pose"] for f in frames]).astype(np.float64)
+            contacts = object_fixed_contacts(poses, frames[k]["state"][tcp_cols], k)
+            targets = None if target is None else [f["target"] for f in frames]
+            labelled = label_frames(
+                [f["cloud"] for f in frames], [f["state"][keep] for f in frames], poses, poses[:, :3], actions,
+                contacts, horizon, target_poses=targets,
             )
-        out.save_episode()
-        memory.add_frame(
-            {
-                keys.image: first["rgb"],
-                keys.image_depth: depth_to_millimetres(first["depth"]),
-                keys.segmentation: np.where(first["mask"], OBJECT_ID, 0).astype(np.float32),
-                keys.intrinsics: camera.intrinsics.astype(np.float32),
-                keys.cam_to_world: camera.cam_to_base.astype(np.float32),
-                OBS_CONTACT_POINT: contacts[0].astype(np.float32),
-                OBS_OBJECT_POSE: frames[0]["pose"].astype(np.float32),
-                "task": frames[0]["task"],
-            }
-        )
-        memory.save_episode()
-        report.written += 1
-        report.frames += len(frames)
+            for frame, f in zip(labelled, frames, strict=True):
+                out.add_frame({**frame, "task": f["task"]})
+            out.save_episode()
+            segmentation = np.where(first["mask"], OBJECT_ID, 0)
+            memory.add_frame(memory_frame(
+                settings.camera, first["rgb"], depth_to_millimetres(first["depth"]), segmentation,
+                camera.intrinsics, camera.cam_to_base, contacts[0], frames[0]["pose"], frames[0]["task"],
+            ))
+            memory.save_episode()
+            report.written += 1
+            report.frames += len(frames)
     out.finalize()
     memory.finalize()
     report.seconds_per_frame = (time.perf_counter() - t0) / max(report.frames, 1)

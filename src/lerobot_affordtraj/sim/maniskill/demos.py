@@ -42,19 +42,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ...affordance.labels import from_object_frame, future_indices, object_fixed_contacts
+from ...affordance.labels import from_object_frame, label_frames, memory_frame, object_fixed_contacts
 from ...constants import (
-    ACTION,
-    OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
-    OBS_INITIAL_OBJECT_POSE,
-    OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
-    OBS_OBJECT_POSE_TRAJECTORY,
-    OBS_POINTCLOUD,
-    OBS_STATE,
-    OBS_TARGET_POSE,
-    CameraKeys,
 )
 from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
 from ...progress import progress, quiet_dataset_writes
@@ -177,24 +168,11 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
     if k < 0:
         raise NoContactError(f"{task}: the demo has no contact event ({get_task_spec(task).contact_event}).")
     contacts = object_fixed_contacts(poses, episode["tools"][k], k, surface=episode.get("surface"))
-    out = []
-    for t, f in enumerate(frames):
-        future = future_indices(t, len(frames), horizon)
-        out.append(
-            {
-                OBS_POINTCLOUD: f["pointcloud"],
-                OBS_STATE: f["agent_pos"],
-                OBS_OBJECT_POSE: f["object_pose"],
-                OBS_INITIAL_OBJECT_POSE: frames[0]["object_pose"],
-                OBS_TARGET_POSE: f["target_pose"],
-                OBS_OBJECT_CENTER: f["object_center"],
-                OBS_CONTACT_POINT: contacts[t].astype(np.float32),
-                OBS_OBJECT_POSE_TRAJECTORY: poses[future].astype(np.float32),
-                OBS_AFFORDANCE_TRAJECTORY: contacts[future].astype(np.float32),
-                ACTION: actions[t].astype(np.float32),
-            }
-        )
-    return out
+    return label_frames(
+        [f["pointcloud"] for f in frames], [f["agent_pos"] for f in frames], poses,
+        [f["object_center"] for f in frames], actions, contacts, horizon,
+        target_poses=[f["target_pose"] for f in frames],
+    )
 
 
 def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
@@ -269,7 +247,6 @@ def generate_demos(
         robot_type=f"maniskill_{spec.robot_uids}",
         use_videos=False,
     )
-    keys = CameraKeys(camera)
     with progress(total=num_demos, desc=f"{task} demos", unit="demo") as bar, quiet_dataset_writes():
         for s, solution, max_steps in candidates:
             if report.succeeded >= num_demos:
@@ -294,19 +271,11 @@ def generate_demos(
                     dataset.add_frame({**frame, "task": spec.description})
                 dataset.save_episode()
                 first = episode["frames"][0]
-                memory.add_frame(
-                    {
-                        keys.image: first["pixels"][camera],
-                        keys.image_depth: depth_to_millimetres(first[f"{camera}_depth"]),
-                        **{
-                            getattr(keys, k): np.asarray(first[f"{camera}_{k}"], np.float32)
-                            for k in ("segmentation", "intrinsics", "cam_to_world")
-                        },
-                        OBS_CONTACT_POINT: frames[0][OBS_CONTACT_POINT],
-                        OBS_OBJECT_POSE: frames[0][OBS_OBJECT_POSE],
-                        "task": spec.description,
-                    }
-                )
+                memory.add_frame(memory_frame(
+                    camera, first["pixels"][camera], depth_to_millimetres(first[f"{camera}_depth"]),
+                    first[f"{camera}_segmentation"], first[f"{camera}_intrinsics"], first[f"{camera}_cam_to_world"],
+                    frames[0][OBS_CONTACT_POINT], frames[0][OBS_OBJECT_POSE], spec.description,
+                ))
                 memory.save_episode()
                 t_write += time.perf_counter() - t0
                 report.succeeded += 1
