@@ -36,7 +36,7 @@ import rtde_control
 
 from lerobot_affordtraj.cameras import RealSenseRGBDCameraConfig
 from lerobot_affordtraj.robots.affordtraj_ur7e import AffordTrajUR7eConfig
-from lerobot_affordtraj.robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_KEY, JOINT_KEYS
+from lerobot_affordtraj.robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_NAME, JOINT_NAMES
 from lerobot_affordtraj.robots.affordtraj_ur7e.kinematics import forward_kinematics
 
 # The UR7e fakes live with the follower's own tests (`tests/robots` is a rootdir, not a package, as pytest
@@ -223,7 +223,7 @@ def teleop_file(path: Path, steps: int = 40) -> Path:
     rows = [
         [Q0[0] + 0.02 * k, Q0[1], Q0[2] + 0.1, *Q0[3:], 1.0 if k >= 4 else 0.0] for k in range(steps)
     ]
-    path.write_text(json.dumps({"names": [*JOINT_KEYS, GRIPPER_KEY], "actions": rows}))
+    path.write_text(json.dumps({"names": [*JOINT_NAMES, GRIPPER_NAME], "actions": rows}))
     return path
 
 

@@ -41,13 +41,12 @@ from ..constants import (
 )
 from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
 from ..progress import progress, quiet_dataset_writes
+from ..robots.common import GRIPPER_NAME, TCP_POSITION_NAMES
 from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
 
 logger = logging.getLogger(__name__)
 
 ENRICH_META_FILE = "affordtraj_enrich.json"
-TCP_NAMES = ("tcp_x.pos", "tcp_y.pos", "tcp_z.pos")
-GRIPPER_NAME = "gripper.pos"
 
 
 @dataclass
@@ -173,7 +172,7 @@ def enrich_dataset(
     state_names = list(src.meta.features[OBS_STATE]["names"])
     action_names = list(src.meta.features[ACTION]["names"])
     tcp_cols = _require_names(
-        state_names, TCP_NAMES, "observation.state",
+        state_names, TCP_POSITION_NAMES, "observation.state",
         "contact labels need the TCP position: record with a follower that reports tcp_x.pos ... tcp_z.pos.",
     )
     (grip_col,) = _require_names(action_names, [GRIPPER_NAME], "action", "the contact label needs the gripper command.")

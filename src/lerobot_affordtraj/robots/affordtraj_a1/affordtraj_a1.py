@@ -18,13 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from lerobot.cameras.utils import make_cameras_from_configs
 from lerobot.lerobot_types import RobotAction, RobotObservation
 from lerobot.robots.robot import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from ...affordance.se3 import quat_canonical, quat_normalize
 from ...cameras.records import store_camera_records
+from ..common import camera_features, disconnect_cameras, make_follower_cameras, read_cameras
 from ..safety import ActionRejectedError, SafeJointCommand
 from .config_affordtraj_a1 import (
     ACTION_NAMES,
@@ -104,29 +104,12 @@ class AffordTrajA1(Robot):
             runtime_min_mm=float(config.runtime_gripper_stroke_mm[0]),
             runtime_max_mm=float(config.runtime_gripper_stroke_mm[1]),
         )
-        self.cameras = make_cameras_from_configs(config.cameras)
-        for cam_name, cam in self.cameras.items():
-            if not getattr(cam, "use_rgb", True):
-                raise ValueError(f"affordtraj_a1: camera {cam_name!r} must stream colour (`use_rgb=true`).")
-            if self._uses_depth(cam_name) and not (
-                hasattr(cam, "read_rgbd") or hasattr(cam, "read_latest_depth")
-            ):
-                raise ValueError(
-                    f"affordtraj_a1: camera {cam_name!r} has `use_depth=true` but its class "
-                    f"{type(cam).__name__} reads no depth (no `read_rgbd` / `read_latest_depth`)."
-                )
+        self.cameras = make_follower_cameras("affordtraj_a1", config.cameras)
         self._safety: SafeJointCommand | None = None
         self._runtime_gripper_range = (0.0, 1.0)
         self._tcp_scale = 1.0
 
     # ------------------------------------------------------------------ features
-
-    def _uses_depth(self, cam_name: str) -> bool:
-        return bool(getattr(self.config.cameras[cam_name], "use_depth", False))
-
-    def _camera_shape(self, cam_name: str) -> tuple[int, int]:
-        cam, cfg = self.cameras[cam_name], self.config.cameras[cam_name]
-        return int(getattr(cam, "height", None) or cfg.height), int(getattr(cam, "width", None) or cfg.width)
 
     @property
     def observation_features(self) -> dict:
@@ -135,11 +118,7 @@ class AffordTrajA1(Robot):
         features: dict = dict.fromkeys(ACTION_NAMES, float)
         if self.config.tcp_reported:
             features.update(dict.fromkeys(TCP_POSE_NAMES, float))
-        for cam_name in self.cameras:
-            h, w = self._camera_shape(cam_name)
-            features[cam_name] = (h, w, 3)
-            if self._uses_depth(cam_name):
-                features[f"{cam_name}_depth"] = (h, w, 1)
+        features.update(camera_features(self.cameras, self.config.cameras))
         return features
 
     @property
@@ -183,7 +162,7 @@ class AffordTrajA1(Robot):
             store_camera_records(c.camera_records_root, c.type, self.cameras)
             link.open_command()
         except BaseException:
-            self._report(link.close() + self._disconnect_cameras(), "after a failed connect")
+            self._report(link.close() + disconnect_cameras(self.cameras), "after a failed connect")
             raise
         self._link = link
         logger.info("%s connected to the A1 Runtime at %s (nothing moved).", self, c.endpoint)
@@ -194,20 +173,10 @@ class AffordTrajA1(Robot):
             logger.debug("%s: disconnect() while not connected, nothing to do.", self)
             return
         link, self._link = self._link, None
-        problems = link.close() + self._disconnect_cameras()
+        problems = link.close() + disconnect_cameras(self.cameras)
         self._report(problems, "while disconnecting")
         if not problems:
             logger.info("%s disconnected (command session closed: the runtime holds the arm).", self)
-
-    def _disconnect_cameras(self) -> list[str]:
-        problems = []
-        for cam_name, cam in self.cameras.items():
-            if cam.is_connected:
-                try:
-                    cam.disconnect()
-                except Exception as err:  # noqa: BLE001 - every camera must get its chance to close
-                    problems.append(f"camera {cam_name!r} did not disconnect: {err}")
-        return problems
 
     def _report(self, problems: list[str], when: str) -> None:
         for problem in problems:
@@ -347,16 +316,7 @@ class AffordTrajA1(Robot):
         """
         link = self._require_link()
         obs: dict = self._state(link.observe())
-        for cam_name, cam in self.cameras.items():
-            if hasattr(cam, "read_rgbd"):
-                rgb, depth = cam.read_rgbd()
-                obs[cam_name] = rgb
-                if self._uses_depth(cam_name):
-                    obs[f"{cam_name}_depth"] = depth
-            else:
-                obs[cam_name] = cam.read_latest()
-                if self._uses_depth(cam_name):
-                    obs[f"{cam_name}_depth"] = cam.read_latest_depth()
+        obs.update(read_cameras(self.cameras, self.config.cameras))
         return obs
 
     # ------------------------------------------------------------------ actions

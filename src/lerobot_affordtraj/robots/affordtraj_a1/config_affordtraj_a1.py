@@ -23,18 +23,12 @@ from dataclasses import dataclass, field
 from lerobot.cameras import CameraConfig
 from lerobot.robots.config import RobotConfig
 
-from ...constants import POSE_NAMES
+from ..common import GRIPPER_NAME, JOINT_NAMES, TCP_POSE_NAMES  # noqa: F401  (re-exported)
 
 ROBOT_TYPE = "affordtraj_a1"
 
-#: Action and observation names of the six joints (radians).
-JOINT_NAMES = tuple(f"joint_{i}.pos" for i in range(1, 7))
-#: Normalised gripper closure, 0 = open … 1 = closed.
-GRIPPER_NAME = "gripper.pos"
-#: Action vector order: the six joints, then the gripper.
+#: Action vector order: the six joints, then the gripper (names: `robots.common`).
 ACTION_NAMES = (*JOINT_NAMES, GRIPPER_NAME)
-#: Observation names of the TCP pose [x y z qw qx qy qz] (metres, wxyz) in the robot base frame.
-TCP_POSE_NAMES = tuple(f"tcp_{n}.pos" for n in POSE_NAMES)
 
 #: A1 joint limits (rad) of the runtime's system contract (`configs/system/a1.toml`, `[joint_safety]`).
 A1_JOINT_LOWER = (-2.8798, -0.1, -3.3161, -2.8798, -1.6581, -2.8798)

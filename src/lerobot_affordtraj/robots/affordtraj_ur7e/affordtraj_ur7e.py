@@ -26,13 +26,19 @@ from functools import cached_property
 from typing import NoReturn
 
 import numpy as np
-from lerobot.cameras import make_cameras_from_configs
 from lerobot.robots import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from ...cameras.records import store_camera_records
+from ..common import camera_features, disconnect_cameras, make_follower_cameras, read_cameras
 from ..safety import SafeJointCommand
-from .config_affordtraj_ur7e import GRIPPER_KEY, JOINT_KEYS, ROBOT_TYPE, TCP_KEYS, AffordTrajUR7eConfig
+from .config_affordtraj_ur7e import (
+    GRIPPER_NAME,
+    JOINT_NAMES,
+    ROBOT_TYPE,
+    TCP_POSE_NAMES,
+    AffordTrajUR7eConfig,
+)
 from .driver import RtdeURDriver, URDriver, URState
 from .kinematics import forward_kinematics, limit_to_workspace, rotvec_to_quat_wxyz
 from .robotiq import RobotiqGripper
@@ -93,20 +99,14 @@ class AffordTrajUR7e(Robot):
                 open_raw=config.gripper_open_raw,
                 closed_raw=config.gripper_closed_raw,
             )
-        self.cameras = make_cameras_from_configs(config.cameras)
-        for key, cam in self.cameras.items():
-            if self._uses_depth(key) and not (hasattr(cam, "read_rgbd") or hasattr(cam, "read_latest_depth")):
-                raise ValueError(
-                    f"affordtraj_ur7e: camera {key!r} has `use_depth` set but {type(cam).__name__} reads no depth "
-                    "(no `read_rgbd` / `read_latest_depth`); use a depth camera type or turn depth off."
-                )
+        self.cameras = make_follower_cameras("affordtraj_ur7e", config.cameras)
         # Joints: the configured limits and per-step cap; gripper (0 open ... 1 closed): no cap.
-        names = [*JOINT_KEYS] + ([GRIPPER_KEY] if self.gripper is not None else [])
+        names = [*JOINT_NAMES] + ([GRIPPER_NAME] if self.gripper is not None else [])
         lower = [*config.joint_lower] + ([0.0] if self.gripper is not None else [])
         upper = [*config.joint_upper] + ([1.0] if self.gripper is not None else [])
         max_step = [config.joint_step_limit] * 6 + ([math.inf] if self.gripper is not None else [])
         self.safety = SafeJointCommand(
-            "UR7e", tuple(names), tuple(lower), tuple(upper), tuple(max_step), ignored=tuple(TCP_KEYS)
+            "UR7e", tuple(names), tuple(lower), tuple(upper), tuple(max_step), ignored=tuple(TCP_POSE_NAMES)
         )
         self._workspace = (
             np.asarray(config.workspace_lower, float),
@@ -133,15 +133,9 @@ class AffordTrajUR7e(Robot):
     @cached_property
     def observation_features(self) -> dict[str, type | tuple]:
         features: dict[str, type | tuple] = dict.fromkeys(self.safety.names, float)
-        features.update(dict.fromkeys(TCP_KEYS, float))
-        for key, cfg in self.config.cameras.items():
-            features[key] = (cfg.height, cfg.width, 3)
-            if self._uses_depth(key):
-                features[f"{key}_depth"] = (cfg.height, cfg.width, 1)
+        features.update(dict.fromkeys(TCP_POSE_NAMES, float))
+        features.update(camera_features(self.cameras, self.config.cameras))
         return features
-
-    def _uses_depth(self, camera: str) -> bool:
-        return bool(getattr(self.config.cameras[camera], "use_depth", False))
 
     # ------------------------------------------------------------------ connection
     @property
@@ -209,12 +203,8 @@ class AffordTrajUR7e(Robot):
         self.driver.disconnect()
         if self.gripper is not None:
             self.gripper.disconnect()
-        for key, cam in self.cameras.items():
-            if cam.is_connected:
-                try:
-                    cam.disconnect()
-                except Exception as err:  # noqa: BLE001 - close the others anyway
-                    logger.warning("%s: disconnecting camera %r failed: %s", self, key, err)
+        for problem in disconnect_cameras(self.cameras):
+            logger.warning("%s: %s", self, problem)
         self._connected = False
 
     # ------------------------------------------------------------------ observation
@@ -222,23 +212,13 @@ class AffordTrajUR7e(Robot):
         """One state read, one gripper read and one frame per camera (each time-bounded)."""
         self._require_ready()
         state = self._read_state()
-        obs: dict = {key: float(v) for key, v in zip(JOINT_KEYS, state.q, strict=True)}
+        obs: dict = {key: float(v) for key, v in zip(JOINT_NAMES, state.q, strict=True)}
         if self.gripper is not None:
             self._gripper_measured = self._gripper_call(self.gripper.position)
-            obs[GRIPPER_KEY] = self._gripper_measured
+            obs[GRIPPER_NAME] = self._gripper_measured
         pose = np.concatenate([state.tcp_pose[:3], rotvec_to_quat_wxyz(state.tcp_pose[3:])])
-        obs.update({key: float(v) for key, v in zip(TCP_KEYS, pose, strict=True)})
-        for key, cam in self.cameras.items():
-            use_depth = self._uses_depth(key)
-            if hasattr(cam, "read_rgbd"):
-                rgb, depth = cam.read_rgbd()
-            else:
-                rgb = cam.read_latest()
-                depth = cam.read_latest_depth() if use_depth else None
-            obs[key] = rgb
-            if use_depth:
-                depth = np.asarray(depth)
-                obs[f"{key}_depth"] = depth[..., None] if depth.ndim == 2 else depth
+        obs.update({key: float(v) for key, v in zip(TCP_POSE_NAMES, pose, strict=True)})
+        obs.update(read_cameras(self.cameras, self.config.cameras))
         return obs
 
     # ------------------------------------------------------------------ action
@@ -273,9 +253,9 @@ class AffordTrajUR7e(Robot):
                 self._last_kick_t = self._last_command_t
             except ConnectionError as err:
                 self._fail(ConnectionError(f"{self}: {err} The arm was stopped."))
-            sent = dict(zip(JOINT_KEYS, map(float, q_cmd), strict=True))
+            sent = dict(zip(JOINT_NAMES, map(float, q_cmd), strict=True))
             if self.gripper is not None:
-                sent[GRIPPER_KEY] = self._command_gripper(float(target[6]))
+                sent[GRIPPER_NAME] = self._command_gripper(float(target[6]))
             self._check_deadline(t0, "after the gripper command")
         return sent
 
@@ -290,7 +270,7 @@ class AffordTrajUR7e(Robot):
     def _freedrive_cycle(self, action: dict, state: URState, current: list[float], t0: float) -> dict:
         """`send_action` in freedrive: the arm is the operator's; check the action, move only the gripper."""
         self.safety.apply(action, current)  # keys, length, NaN (raises with nothing sent)
-        wanted = np.array([float(action[key]) for key in JOINT_KEYS])
+        wanted = np.array([float(action[key]) for key in JOINT_NAMES])
         gap = float(np.abs(wanted - state.q).max())
         if gap > self.config.freedrive_tolerance:
             raise ValueError(
@@ -306,9 +286,9 @@ class AffordTrajUR7e(Robot):
         except ConnectionError as err:
             self._fail(ConnectionError(f"{self}: {err} The arm was stopped."))
         self._last_command_t = self._last_kick_t = time.monotonic()
-        sent = dict(zip(JOINT_KEYS, map(float, state.q), strict=True))
+        sent = dict(zip(JOINT_NAMES, map(float, state.q), strict=True))
         if self.gripper is not None:
-            sent[GRIPPER_KEY] = self._command_gripper(min(max(float(action[GRIPPER_KEY]), 0.0), 1.0))
+            sent[GRIPPER_NAME] = self._command_gripper(min(max(float(action[GRIPPER_NAME]), 0.0), 1.0))
         self._check_deadline(t0, "after the gripper command")
         return sent
 

@@ -14,16 +14,10 @@ from dataclasses import dataclass, field
 from lerobot.cameras import CameraConfig
 from lerobot.robots import RobotConfig
 
-from ...constants import POSE_NAMES
+from ..common import GRIPPER_NAME, JOINT_NAMES, TCP_POSE_NAMES  # noqa: F401  (re-exported)
 
 ROBOT_TYPE = "affordtraj_ur7e"
 
-#: Action and observation feature names (radians; `lerobot-rollout` forwards only names ending in `.pos`).
-JOINT_KEYS = tuple(f"joint_{i}.pos" for i in range(1, 7))
-#: Normalised gripper closure: 0 = open ... 1 = closed.
-GRIPPER_KEY = "gripper.pos"
-#: TCP pose in the robot base frame (observation only): x y z [m], then a unit quaternion qw qx qy qz.
-TCP_KEYS = tuple(f"tcp_{name}.pos" for name in POSE_NAMES)
 
 #: UR7e joint position range [rad]: every joint turns +-360 deg, except the elbow (joint 3), which the arm's
 #: own links limit to about +-180 deg.

@@ -15,7 +15,7 @@ import threading
 from lerobot.teleoperators.teleoperator import Teleoperator
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from ...robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_KEY, JOINT_KEYS
+from ...robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_NAME, JOINT_NAMES
 from ...robots.affordtraj_ur7e.driver import RtdeURDriver
 from .config_affordtraj_ur7e_freedrive import AffordTrajUR7eFreedriveConfig
 
@@ -63,7 +63,7 @@ class AffordTrajUR7eFreedrive(Teleoperator):
 
     @property
     def action_features(self) -> dict[str, type]:
-        return dict.fromkeys((*JOINT_KEYS, GRIPPER_KEY), float)
+        return dict.fromkeys((*JOINT_NAMES, GRIPPER_NAME), float)
 
     @property
     def feedback_features(self) -> dict[str, type]:
@@ -141,7 +141,7 @@ class AffordTrajUR7eFreedrive(Teleoperator):
         q = self.state.read_state().q
         with self._lock:
             gripper = self.gripper
-        return {**{key: float(v) for key, v in zip(JOINT_KEYS, q, strict=True)}, GRIPPER_KEY: gripper}
+        return {**{key: float(v) for key, v in zip(JOINT_NAMES, q, strict=True)}, GRIPPER_NAME: gripper}
 
     def send_feedback(self, feedback: dict[str, float]) -> None:
         """No feedback (the operator holds the arm)."""
