@@ -17,13 +17,12 @@ import time
 
 import numpy as np
 import torch
+from bench_policy import affordtraj_policy, obs_step  # noqa: E402  (same folder)
 
 from lerobot_affordtraj.affordance.image_encoders import ColorShapeEncoder
 from lerobot_affordtraj.affordance.memory import AffordanceMemory
-from lerobot_affordtraj.affordance.se3 import pose_apply, pose_inverse, propagate
 from lerobot_affordtraj.affordance.transfer import SiftRansacMatcher, back_project, crop_object
-
-from bench_policy import affordtraj_policy, obs_step  # noqa: E402  (same folder)
+from lerobot_affordtraj.geometry.se3 import pose_apply, pose_inverse, propagate
 
 
 def median_ms(fn, repeats: int) -> float:

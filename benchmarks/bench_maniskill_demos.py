@@ -14,8 +14,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from lerobot_affordtraj.sim.maniskill.tasks import ALL_TASKS
 from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+from lerobot_affordtraj.sim.maniskill.tasks import ALL_TASKS
 
 
 def main():

@@ -21,7 +21,6 @@ from lerobot.policies.diffusion.configuration_diffusion import DiffusionConfig
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionPolicy
 
 from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
-from lerobot_affordtraj.affordance.se3 import quat_canonical
 from lerobot_affordtraj.constants import (
     ACTION,
     OBS_CONTACT_POINT,
@@ -31,6 +30,7 @@ from lerobot_affordtraj.constants import (
     OBS_STATE,
     OBS_TARGET_POSE,
 )
+from lerobot_affordtraj.geometry.se3 import quat_canonical
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
 N_POINTS, STATE_DIM, ACTION_DIM, H, ENV_DIM = 512, 16, 4, 4, 64

@@ -17,8 +17,8 @@ import numpy as np
 import torch
 from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-from lerobot_affordtraj.affordance.se3 import pose_compose, pose_in_frame
-from lerobot_affordtraj.constants import OBS_POINTCLOUD, OBS_STATE
+from lerobot_affordtraj.constants import OBS_STATE
+from lerobot_affordtraj.geometry.se3 import pose_compose, pose_in_frame
 from lerobot_affordtraj.nn.pose_trajectory import RESIDUAL_DIM, PoseTrajectoryDiffusion
 from lerobot_affordtraj.pose_eval import episode_errors, perturb_history, read_episodes, summarize
 from lerobot_affordtraj.processor_affordtraj import AffordTrajGeometryNormalizerStep

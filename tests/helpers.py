@@ -36,8 +36,8 @@ def frame_observation(dataset, index: int) -> dict:
 
 def training_batch(dataset, policy, indices=(0, 5, 30, 40)) -> dict:
     """A collated training batch with the policy's delta timestamps, as lerobot-train builds it."""
-    from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.datasets.factory import resolve_delta_timestamps
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
     delta = resolve_delta_timestamps(policy.config, dataset.meta)
     ds = LeRobotDataset(dataset.repo_id, root=dataset.root, delta_timestamps=delta)

@@ -77,7 +77,7 @@ for t in range(3):
     obs, *_ = env.step(action)
 anchor = next(s for s in pre.steps if type(s).__name__ == "AffordTrajAnchorStep").anchors[0]
 scene = SyntheticScene.sample(np.random.default_rng(4242))
-from lerobot_affordtraj.affordance.se3 import pose_apply
+from lerobot_affordtraj.geometry.se3 import pose_apply
 c = pose_apply(torch.tensor(scene.pose(0), dtype=torch.float32), torch.tensor(anchor.contact_in_object))
 print(f"RESULT method={anchor.method} error_mm={np.linalg.norm(c.numpy() - scene.contact(0)) * 1000:.3f} "
       f"tau_shape={tuple(tau.shape)} tau_finite={bool(torch.isfinite(tau).all())}")

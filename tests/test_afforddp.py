@@ -11,13 +11,13 @@ from conftest import REPO_ID, run_cli
 from test_anchor import make_step, run_step, scene_observation
 
 from lerobot_affordtraj.affordance.memory import AffordanceMemory, load_memory
-from lerobot_affordtraj.affordance.se3 import pose_apply, pose_compose, pose_inverse
 from lerobot_affordtraj.constants import (
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_POSE,
 )
+from lerobot_affordtraj.geometry.se3 import pose_apply, pose_compose, pose_inverse
 from lerobot_affordtraj.synthetic import SEG_BOX
 
 

@@ -2,13 +2,12 @@
 
 import pytest
 import torch
-from lerobot.policies.factory import make_pre_post_processors
-
-from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
-
 from conftest import BIN, REPO_ID, run_cli
 from helpers import frame_observation
+from lerobot.policies.factory import make_pre_post_processors
 from test_checkpoint import assert_state_dict_keys_match
+
+from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
 
 @pytest.mark.slow

@@ -7,12 +7,11 @@ import json
 import numpy as np
 import pytest
 import torch
+from conftest import run_cli
 
-from lerobot_affordtraj.affordance.se3 import constant_velocity
+from lerobot_affordtraj.geometry.se3 import constant_velocity
 from lerobot_affordtraj.pose_eval import EpisodePoses, episode_errors, hold_last, summarize
 from lerobot_affordtraj.synthetic import make_synthetic_dataset
-
-from conftest import run_cli
 
 LENGTH, ONSET = 24, 17  # the box rests for 17 steps, then slides (frames 18..23 move)
 

@@ -6,7 +6,11 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_affordtraj.pointcloud import farthest_point_sample, farthest_point_sample_torch, prepare_point_cloud
+from lerobot_affordtraj.geometry.pointcloud import (
+    farthest_point_sample,
+    farthest_point_sample_torch,
+    prepare_point_cloud,
+)
 
 
 def _cloud(m=2000, seed=0):

@@ -4,7 +4,7 @@ learns screw motions (constant linear and angular velocity of T_k = D^k T_0)."""
 import pytest
 import torch
 
-from lerobot_affordtraj.affordance.se3 import pose_compose, quat_canonical, quat_normalize
+from lerobot_affordtraj.geometry.se3 import pose_compose, quat_canonical, quat_normalize
 from lerobot_affordtraj.nn.pose_trajectory import PoseTrajectoryDiffusion
 
 
@@ -93,7 +93,7 @@ def test_learns_constant_velocity_motion():
 def test_hold_reference_keeps_the_last_orientation_and_continues_translation():
     import math
 
-    from lerobot_affordtraj.affordance.se3 import constant_velocity
+    from lerobot_affordtraj.geometry.se3 import constant_velocity
     from lerobot_affordtraj.nn.pose_trajectory import PoseTrajectoryDiffusion
 
     a = 0.1

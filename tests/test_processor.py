@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from helpers import frame_observation, make_tiny_policy
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_affordtraj.constants import (
@@ -13,8 +14,6 @@ from lerobot_affordtraj.constants import (
     OBS_STATE,
 )
 from lerobot_affordtraj.processor_affordtraj import GEOMETRY_NORMALIZER_NAME, AffordTrajGeometryNormalizerStep
-
-from helpers import frame_observation, make_tiny_policy
 
 
 def test_standard_steps_are_kept(synthetic_dataset):
@@ -50,7 +49,7 @@ def test_geometry_shares_the_point_cloud_frame(synthetic_dataset):
 
 def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
     """Propagating the normalized contact through normalized poses = normalizing the metric result."""
-    from lerobot_affordtraj.affordance.se3 import pose_apply, pose_inverse, propagate
+    from lerobot_affordtraj.geometry.se3 import pose_apply, pose_inverse, propagate
 
     _, pre, _ = make_tiny_policy(synthetic_dataset)
     obs = frame_observation(synthetic_dataset, 9)

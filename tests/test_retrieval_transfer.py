@@ -5,7 +5,11 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_affordtraj.affordance.image_encoders import CLIPImageEncoder, ColorShapeEncoder, make_image_encoder
+from lerobot_affordtraj.affordance.image_encoders import (
+    CLIPImageEncoder,
+    ColorShapeEncoder,
+    make_image_encoder,
+)
 from lerobot_affordtraj.affordance.memory import AffordanceMemory
 from lerobot_affordtraj.affordance.transfer import (
     DinoV2Matcher,

@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from lerobot_affordtraj.affordance.se3 import (
+from lerobot_affordtraj.geometry.se3 import (
     pose_apply,
     pose_compose,
     pose_in_frame,
@@ -62,7 +62,7 @@ def test_bad_quaternion_raises():
 
 
 def test_rotation_vectors_round_trip_and_small_angles():
-    from lerobot_affordtraj.affordance.se3 import quat_angle_deg, quat_to_rotvec, rotvec_to_quat
+    from lerobot_affordtraj.geometry.se3 import quat_angle_deg, quat_to_rotvec, rotvec_to_quat
 
     q = random_poses(50, seed=6)[:, 3:]
     torch.testing.assert_close(rotvec_to_quat(quat_to_rotvec(q)), quat_canonical(q), atol=1e-9, rtol=0)
@@ -74,7 +74,7 @@ def test_rotation_vectors_round_trip_and_small_angles():
 
 
 def test_constant_velocity_repeats_the_last_motion():
-    from lerobot_affordtraj.affordance.se3 import constant_velocity, rotvec_to_quat
+    from lerobot_affordtraj.geometry.se3 import constant_velocity, rotvec_to_quat
 
     step = torch.cat([torch.tensor([0.01, -0.02, 0.0]), rotvec_to_quat(torch.tensor([0.0, 0.1, 0.0]))]).double()
     p0 = random_poses(1, seed=7)[0]
@@ -90,7 +90,7 @@ def test_constant_velocity_repeats_the_last_motion():
 
 
 def test_perturbed_poses_have_the_requested_spread():
-    from lerobot_affordtraj.affordance.se3 import perturb_poses, quat_angle_deg
+    from lerobot_affordtraj.geometry.se3 import perturb_poses, quat_angle_deg
 
     poses = random_poses(20000, seed=8)
     noisy = perturb_poses(poses, 0.002, 1.0, torch.Generator().manual_seed(0))

@@ -1,7 +1,6 @@
 """The LeRobotDataset features of an affordtraj dataset and of its memory dataset, defined once for every
 converter (ManiSkill demos, real-arm enrichment)."""
 
-import numpy as np
 
 from .constants import (
     ACTION,
@@ -41,7 +40,7 @@ def affordtraj_features(num_points: int, state_names: list[str], action_names: l
 def memory_features(camera: str, height: int, width: int) -> dict:
     """One RGB-D frame per demo (image, depth, segmentation, K, extrinsics) + contact and pose: the input of
     `affordtraj-build-memory`. Depth is stored as LeRobot stores it (`CameraKeys.image_depth`: a lossless
-    depth-map image in millimetres, written with `depth_to_millimetres`)."""
+    depth-map image in millimetres, written with `geometry.camera.depth_to_millimetres`)."""
     keys = CameraKeys(camera)
     return {
         keys.image: {"dtype": "image", "shape": (height, width, 3), "names": ["height", "width", "channels"]},
@@ -57,16 +56,3 @@ def memory_features(camera: str, height: int, width: int) -> dict:
         OBS_CONTACT_POINT: {"dtype": "float32", "shape": (3,), "names": XYZ},
         OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
     }
-
-
-def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
-    """(H, W) or (H, W, 1) depth in metres → (H, W, 1) uint16 millimetres, LeRobot's stored depth unit.
-
-    No return (0, negative, NaN or inf) is stored as 0; beyond 65.535 m is clipped (no sensor here sees it).
-    """
-    depth = np.asarray(depth_m, dtype=np.float64)
-    depth = depth.reshape(*depth.shape[:2], 1) if depth.ndim == 2 else depth
-    if depth.ndim != 3 or depth.shape[2] != 1:
-        raise ValueError(f"depth must be (H, W) or (H, W, 1) metres; got shape {depth.shape}.")
-    valid = np.isfinite(depth) & (depth > 0)
-    return np.where(valid, np.clip(np.round(depth * 1000.0), 0, 65535), 0).astype(np.uint16)

@@ -13,7 +13,6 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from torch import Tensor, nn
 
-from .affordance.se3 import perturb_poses, pose_apply, pose_compose, pose_in_frame, pose_inverse, propagate
 from .configuration_affordtraj import AffordTrajConfig
 from .constants import (
     ACTION,
@@ -26,6 +25,7 @@ from .constants import (
     OBS_TARGET_POSE,
     POSE_DIM,
 )
+from .geometry.se3 import perturb_poses, pose_apply, pose_compose, pose_in_frame, pose_inverse, propagate
 from .nn.encoders import AffordTrajPointCloudEncoder, AffordTrajTrajectoryEncoder, make_mlp
 from .nn.pose_trajectory import RESIDUAL_DIM, PoseTrajectoryDiffusion
 from .nn.unet import UnetSpec, make_conditional_unet
@@ -197,7 +197,7 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
             want = lead_text + ", ".join("*" if e is None else str(e) for e in expected) + ")"
             hint = (
                 " Point clouds must be resampled to exactly num_points rows with "
-                "`lerobot_affordtraj.pointcloud.prepare_point_cloud`."
+                "`lerobot_affordtraj.geometry.pointcloud.prepare_point_cloud`."
                 if key == OBS_POINTCLOUD
                 else ""
             )
@@ -209,7 +209,7 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
             bad = int((~torch.isfinite(value)).sum())
             hint = (
                 " Drop invalid points (NaN depth, missing returns) with "
-                "`lerobot_affordtraj.pointcloud.prepare_point_cloud` before calling the policy."
+                "`lerobot_affordtraj.geometry.pointcloud.prepare_point_cloud` before calling the policy."
                 if key == OBS_POINTCLOUD
                 else " Fix the sensor/perception step that produces it."
             )

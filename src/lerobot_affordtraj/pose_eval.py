@@ -24,8 +24,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .affordance.se3 import constant_velocity, perturb_poses, quat_angle_deg
 from .constants import OBS_OBJECT_POSE, OBS_STATE, OBS_TARGET_POSE
+from .geometry.se3 import constant_velocity, perturb_poses, quat_angle_deg
 
 PREDICTORS = ("model", "hold", "constant_velocity")
 TRIVIAL = ("hold", "constant_velocity")

@@ -19,8 +19,8 @@ from .constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
-    OBS_OBJECT_CENTER,
     OBS_INITIAL_OBJECT_POSE,
+    OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
@@ -31,7 +31,7 @@ from .constants import (
     POSE_NAMES,
     CameraKeys,
 )
-from .pointcloud import depth_to_points, prepare_point_cloud
+from .geometry.pointcloud import depth_to_points, prepare_point_cloud
 
 SYNTHETIC_TASK = "reach the contact point on the sliding box"
 STATE_NAMES = ["ee_x", "ee_y", "ee_z", "gripper"]

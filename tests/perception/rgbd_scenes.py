@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from lerobot_affordtraj.perception.geometry import PinholeCamera
+from lerobot_affordtraj.geometry.camera import PinholeCamera
 
 TABLE_HALF = 0.6  # the table is the square |x|, |y| <= 0.6 m at z = 0; beyond it: no depth return
 TABLE_ID, BACKGROUND_ID = 0, -1

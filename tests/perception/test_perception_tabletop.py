@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from rgbd_scenes import Box, iou, make_camera, render, rotation, transform
 
+from lerobot_affordtraj.geometry.camera import PinholeCamera
 from lerobot_affordtraj.perception import ObjectLostError, TabletopSegmenterConfig, make_segmenter
-from lerobot_affordtraj.perception.geometry import PinholeCamera
 from lerobot_affordtraj.perception.segmentation import TabletopSegmenter
 from lerobot_affordtraj.perception.tabletop import (
     COLOR_NAMES,

@@ -6,20 +6,14 @@ import pytest
 import torch
 from rgbd_scenes import Box, make_camera, pose_errors, render, rotation, transform
 
-from lerobot_affordtraj.affordance.se3 import pose_to_matrix
+from lerobot_affordtraj.geometry.camera import PinholeCamera, depth_to_meters, object_points
+from lerobot_affordtraj.geometry.se3 import matrix_to_pose, pose_to_matrix, pose_to_matrix_np
 from lerobot_affordtraj.perception import (
     FoundationPoseTrackerConfig,
     IcpPoseTrackerConfig,
     TrackingLostError,
     make_segmenter,
     make_tracker,
-)
-from lerobot_affordtraj.perception.geometry import (
-    PinholeCamera,
-    depth_to_meters,
-    matrix_to_pose,
-    object_points,
-    pose_to_matrix_np,
 )
 
 RED = (200, 30, 30)
@@ -214,8 +208,8 @@ def test_geometry_helpers_validate():
 def test_planar_view_switches_to_point_to_point_and_tracks():
     """One face seen head-on (the synthetic top-down box): point-to-plane ICP cannot see in-plane motion
     (every normal is +z) and reports a still object; "auto" detects the planar model and tracks the outline."""
+    from lerobot_affordtraj.geometry.pointcloud import depth_to_points
     from lerobot_affordtraj.perception import IcpPoseTrackerConfig, make_tracker
-    from lerobot_affordtraj.pointcloud import depth_to_points
     from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene
 
     scene = SyntheticScene.sample(np.random.default_rng(0))

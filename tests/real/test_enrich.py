@@ -41,7 +41,7 @@ def enriched(tmp_path_factory):
 def test_enriched_dataset_labels_match_the_scene(enriched):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_affordtraj.affordance.se3 import pose_apply, pose_compose, pose_inverse
+    from lerobot_affordtraj.geometry.se3 import pose_apply, pose_compose, pose_inverse
 
     tmp, scenes, report = enriched
     assert report.written == 2 and report.skipped == {} and report.frames == 32

@@ -49,7 +49,7 @@ def test_two_episode_pushcube_dataset_loads_with_stats(pushcube):
 def test_contact_label_is_one_object_fixed_point(pushcube):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from lerobot_affordtraj.affordance.se3 import pose_apply, pose_inverse
+    from lerobot_affordtraj.geometry.se3 import pose_apply, pose_inverse
 
     ds = LeRobotDataset("local/pushcube", root=pushcube[0])
     ep = ds.meta.episodes[0]

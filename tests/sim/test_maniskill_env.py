@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 
-from lerobot_affordtraj.affordance.se3 import quat_to_matrix
+from lerobot_affordtraj.geometry.se3 import quat_to_matrix
 from lerobot_affordtraj.sim.maniskill.tasks import TASKS, get_task_spec
 
 pytest.importorskip("mani_skill")  # guard only: CI installs the [sim] extra, so these tests run there
@@ -284,7 +284,7 @@ def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):
     import dataclasses
     import logging
 
-    from lerobot_affordtraj.pointcloud import EmptyCloudError
+    from lerobot_affordtraj.geometry.pointcloud import EmptyCloudError
     from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
 
     for mode in ("previous", "error"):

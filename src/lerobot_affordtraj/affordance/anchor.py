@@ -26,8 +26,9 @@ import numpy as np
 import torch
 
 from ..constants import CameraKeys
+from ..geometry.camera import RGBDView
+from ..geometry.se3 import pose_apply, pose_inverse
 from .memory import AffordanceMemory
-from .se3 import pose_apply, pose_inverse
 
 #: Plausible median depth of a tabletop RGB-D view, metres: outside it the depth is in another unit (a
 #: millimetre image under the metres key reads as hundreds of "metres"; metres under the millimetre key as
@@ -39,25 +40,6 @@ MAX_CONTACT_TO_OBJECT_M = 0.02
 
 ANCHOR_MODES = ("perception", "privileged")
 TRANSFER_FALLBACKS = ("memory_contact", "error")
-
-
-@dataclass
-class RGBDView:
-    """One camera view of the target object.
-
-    Attributes:
-        rgb: (H, W, 3) uint8.
-        mask: (H, W) bool target-object mask.
-        depth: (H, W) metres (0 = no return); None when unavailable (privileged mode only).
-        intrinsics: (3, 3) K.
-        cam_to_world: (4, 4) camera -> point-cloud frame, OpenCV axes.
-    """
-
-    rgb: np.ndarray
-    mask: np.ndarray
-    depth: np.ndarray | None
-    intrinsics: np.ndarray
-    cam_to_world: np.ndarray
 
 
 @dataclass

@@ -51,10 +51,11 @@ from ..constants import (
     OBS_OBJECT_POSE,
     OBS_TARGET_POSE,
 )
+from ..geometry.camera import RGBDView
+from ..geometry.se3 import check_pose, pose_apply, pose_compose
 from ..progress import sparse_warning_level
-from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, RGBDView, batched, estimate_anchor, rgbd_view
+from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, batched, estimate_anchor, rgbd_view
 from .memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
-from .se3 import check_pose, pose_apply, pose_compose
 
 logger = logging.getLogger(__name__)
 

@@ -29,7 +29,7 @@ from ..constants import (
     OBS_TARGET_POSE,
     CameraKeys,
 )
-from .se3 import pose_apply, pose_inverse
+from ..geometry.se3 import pose_apply, pose_inverse
 
 
 def _apply(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
@@ -37,7 +37,7 @@ def _apply(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
 
 
 def to_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:
-    """T⁻¹ p for (7,) pose(s) and (3,) point(s) (numpy in/out; the maths is `affordance.se3`)."""
+    """T⁻¹ p for (7,) pose(s) and (3,) point(s) (numpy in/out; the maths is `geometry.se3`)."""
     return pose_apply(
         pose_inverse(torch.as_tensor(np.asarray(pose), dtype=torch.float64)),
         torch.as_tensor(np.asarray(point), dtype=torch.float64),

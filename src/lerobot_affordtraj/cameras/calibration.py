@@ -191,7 +191,7 @@ def pose_to_camera_to_base(translation: Any, quaternion_wxyz: Any, source: str =
     """(4, 4) transform from a translation (3,) and a wxyz quaternion (4,), validated like the file."""
     import torch
 
-    from ..affordance.se3 import quat_to_matrix
+    from ..geometry.se3 import quat_to_matrix
 
     t = _number_array(translation, (3,), TRANSLATION_KEY, source)
     q = _number_array(quaternion_wxyz, (4,), QUATERNION_KEY, source)

@@ -29,8 +29,8 @@ import torch
 from ..affordance.anchor import memory_entry_from_view, rgbd_view
 from ..affordance.image_encoders import make_image_encoder
 from ..affordance.memory import AffordanceMemory, save_memory
-from ..affordance.se3 import pose_compose, pose_inverse
 from ..constants import OBS_CONTACT_POINT, OBS_OBJECT_POSE
+from ..geometry.se3 import pose_compose, pose_inverse
 from ..progress import progress
 from .help_text import documented
 

@@ -123,7 +123,7 @@ class PolicyTracer:
 def _dataset_frames(cfg: ShowConfig) -> list[np.ndarray]:
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-    from ..affordance.se3 import pose_apply, pose_inverse, propagate
+    from ..geometry.se3 import pose_apply, pose_inverse, propagate
 
     dataset = LeRobotDataset(cfg.dataset.repo_id, root=cfg.dataset.root)
     ep = dataset.meta.episodes[cfg.episode]

@@ -23,7 +23,7 @@ import torch
 from lerobot.policies.diffusion.modeling_diffusion import DiffusionSinusoidalPosEmb
 from torch import Tensor, nn
 
-from ..affordance.se3 import (
+from ..geometry.se3 import (
     constant_velocity,
     perturb_poses,
     quat_canonical,

@@ -12,6 +12,8 @@ package registers the backend configurations (`SegmenterConfig` types "tabletop"
 imported only when a backend is built (the geometry helpers need numpy and torch only).
 """
 
+from ..geometry.camera import PinholeCamera, depth_to_meters, object_points
+from ..geometry.se3 import matrix_to_pose
 from .configs import (
     FoundationPoseTrackerConfig,
     GroundingDinoSamSegmenterConfig,
@@ -22,7 +24,6 @@ from .configs import (
 )
 from .errors import ObjectLostError, TrackingLostError
 from .factory import make_segmenter, make_tracker
-from .geometry import PinholeCamera, depth_to_meters, matrix_to_pose, object_points
 
 __all__ = [
     "FoundationPoseTrackerConfig",

@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..geometry.camera import PinholeCamera, depth_to_meters
 from .configs import GroundingDinoSamSegmenterConfig, SegmenterConfig, TabletopSegmenterConfig
 from .errors import ObjectLostError
-from .geometry import PinholeCamera, depth_to_meters
 from .tabletop import COLOR_NAMES, color_names, fit_table_plane, parse_tabletop_prompt, voxel_clusters
 
 logger = logging.getLogger(__name__)
@@ -41,7 +41,7 @@ def check_rgbd(rgb: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.nda
     if not np.issubdtype(depth.dtype, np.floating):
         raise ValueError(
             f"depth_m must be float metres, got dtype {depth.dtype}: convert raw depth first, e.g. "
-            "perception.geometry.depth_to_meters(depth_uint16_mm, depth_scale=0.001)."
+            "geometry.camera.depth_to_meters(depth_uint16_mm, depth_scale=0.001)."
         )
     depth = depth_to_meters(depth)
     if depth.shape != rgb.shape[:2]:

@@ -23,9 +23,9 @@ from pathlib import Path
 import numpy as np
 
 from ..affordance.anchor import RGBDView
+from ..geometry.se3 import matrix_to_pose
 from .configs import FoundationPoseTrackerConfig, IcpPoseTrackerConfig, PoseTrackerConfig
 from .errors import TrackingLostError
-from .geometry import matrix_to_pose
 
 logger = logging.getLogger(__name__)
 

@@ -39,10 +39,11 @@ from ..constants import (
     OBS_STATE,
     CameraKeys,
 )
-from ..dataset_features import affordtraj_features, depth_to_millimetres, memory_features
+from ..dataset_features import affordtraj_features, memory_features
+from ..geometry.camera import PinholeCamera, depth_to_millimetres
 from ..progress import progress, quiet_dataset_writes
 from ..robots.common import GRIPPER_NAME, TCP_POSITION_NAMES
-from .rgbd_perception import OBJECT_ID, CameraModel, RgbdPerception
+from .rgbd_perception import OBJECT_ID, RgbdPerception
 
 logger = logging.getLogger(__name__)
 
@@ -82,7 +83,7 @@ class PerceptionSettings:
     def perception(self, prompt: str | None = None) -> RgbdPerception:
         """A fresh `RgbdPerception` for `prompt` (default: the manipulated object's)."""
         return RgbdPerception(
-            CameraModel.from_record(self.camera_record, f"camera {self.camera!r}"),
+            PinholeCamera.from_record(self.camera_record, f"camera {self.camera!r}"),
             prompt or self.prompt,
             segmenter=_choice("segmenter", self.segmenter),
             tracker=_choice("tracker", self.tracker),
@@ -184,7 +185,7 @@ def enrich_dataset(
     memory = LeRobotDataset.create(
         f"{out_repo_id}_memory", fps=src.fps, features=memory_features(settings.camera, h, w), root=memory_root, use_videos=False
     )
-    camera = CameraModel.from_record(settings.camera_record, f"camera {settings.camera!r}")
+    camera = PinholeCamera.from_record(settings.camera_record, f"camera {settings.camera!r}")
     obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)
     report, t0 = EnrichReport(episodes=src.meta.total_episodes), time.perf_counter()
     episode_index = np.asarray(src.hf_dataset["episode_index"])
@@ -238,7 +239,7 @@ def enrich_dataset(
             segmentation = np.where(first["mask"], OBJECT_ID, 0)
             memory.add_frame(memory_frame(
                 settings.camera, first["rgb"], depth_to_millimetres(first["depth"]), segmentation,
-                camera.intrinsics, camera.cam_to_base, contacts[0], frames[0]["pose"], frames[0]["task"],
+                camera.intrinsics, camera.cam_to_world, contacts[0], frames[0]["pose"], frames[0]["task"],
             ))
             memory.save_episode()
             report.written += 1

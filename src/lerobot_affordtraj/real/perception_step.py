@@ -130,7 +130,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
         obs[keys.depth] = stack(out["depth"])
         obs[keys.mask] = torch.as_tensor(np.stack(out["mask"]))
         obs[keys.intrinsics] = torch.as_tensor(camera.intrinsics, dtype=torch.float32).expand(batch, 3, 3)
-        obs[keys.cam_to_world] = torch.as_tensor(camera.cam_to_base, dtype=torch.float32).expand(batch, 4, 4)
+        obs[keys.cam_to_world] = torch.as_tensor(camera.cam_to_world, dtype=torch.float32).expand(batch, 4, 4)
         new = dict(transition)
         new[TransitionKey.OBSERVATION] = obs
         return new

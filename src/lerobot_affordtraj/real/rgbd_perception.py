@@ -25,39 +25,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..pointcloud import depth_to_points, prepare_point_cloud
+from ..geometry.camera import PinholeCamera
+from ..geometry.pointcloud import depth_to_points, prepare_point_cloud
 
 #: Segmentation id of the object's points in `prepare_point_cloud` (0: everything else).
 OBJECT_ID = 1
-
-
-@dataclass
-class CameraModel:
-    """Calibration of the RGB-D camera: depth aligned to colour, both (H, W).
-
-    Args:
-        intrinsics: (3, 3) K of the colour image (= of the aligned depth).
-        cam_to_base: (4, 4) camera-to-robot-base transform (OpenCV camera axes).
-    """
-
-    intrinsics: np.ndarray
-    cam_to_base: np.ndarray
-
-    @classmethod
-    def from_record(cls, record: dict, source: str = "camera record") -> "CameraModel":
-        """From a camera's `calibration_record()` (what `meta/affordtraj_cameras.json` stores)."""
-        try:
-            intr = record["intrinsics"]
-            k = np.array([[intr["fx"], 0.0, intr["ppx"]], [0.0, intr["fy"], intr["ppy"]], [0.0, 0.0, 1.0]])
-            ext = np.asarray(record["extrinsics"], dtype=np.float64)
-        except (KeyError, TypeError) as err:
-            raise ValueError(
-                f"{source}: a camera record needs `intrinsics` (fx, fy, ppx, ppy) and a 4x4 `extrinsics` "
-                f"(camera -> base); missing {err}."
-            ) from err
-        if not record.get("depth_aligned_to_color", True):
-            raise ValueError(f"{source}: depth was not aligned to colour; record with align_depth_to_color=true.")
-        return cls(k, ext)
 
 
 @dataclass
@@ -65,7 +37,7 @@ class RgbdPerception:
     """Stateful per-episode perception of one camera (module docstring).
 
     Args:
-        camera: Calibration of the camera.
+        camera: The calibrated camera (its `cam_to_world` is camera-to-robot-base).
         prompt: What the segmenter looks for (backend-specific; see `perception.segmentation`).
         segmenter: A `perception.SegmenterConfig` (None: the weight-free "tabletop" backend).
         tracker: A `perception.PoseTrackerConfig` (None: "icp").
@@ -76,7 +48,7 @@ class RgbdPerception:
             the tracker (the object may move this much per frame, plus its own radius).
     """
 
-    camera: CameraModel
+    camera: PinholeCamera
     prompt: str
     segmenter: object | None = None
     tracker: object | None = None
@@ -92,14 +64,12 @@ class RgbdPerception:
 
     def __post_init__(self):
         from ..perception import IcpPoseTrackerConfig, TabletopSegmenterConfig, make_segmenter, make_tracker
-        from ..perception.geometry import PinholeCamera
 
         if not self.prompt or not str(self.prompt).strip():
             raise ValueError("RgbdPerception: `prompt` (the object to segment, e.g. 'red cube') must not be empty.")
         if not 0.0 < self.object_point_fraction < 1.0:
             raise ValueError(f"RgbdPerception: object_point_fraction={self.object_point_fraction} must be in (0, 1).")
-        pinhole = PinholeCamera(self.camera.intrinsics, self.camera.cam_to_base)
-        self._segmenter = make_segmenter(self.segmenter or TabletopSegmenterConfig(), camera=pinhole)
+        self._segmenter = make_segmenter(self.segmenter or TabletopSegmenterConfig(), camera=self.camera)
         self._tracker = make_tracker(self.tracker or IcpPoseTrackerConfig())
 
     def reset(self) -> None:
@@ -116,7 +86,7 @@ class RgbdPerception:
         and `object_mask` (H, W) bool (the pixels that fed the tracker this frame)."""
         rgb = np.asarray(rgb)
         depth_m = np.asarray(depth_m, dtype=np.float32).reshape(rgb.shape[:2])
-        xyz, valid = depth_to_points(depth_m, self.camera.intrinsics, self.camera.cam_to_base)
+        xyz, valid = depth_to_points(depth_m, self.camera.intrinsics, self.camera.cam_to_world)
         mask = np.asarray(self._segmenter.segment(rgb, depth_m, self.prompt), dtype=bool).reshape(-1) & valid
         if self._pose is None:
             self._pose = self._tracker.init(xyz[mask].astype(np.float64))

@@ -12,7 +12,7 @@ import yaml
 from lerobot.robots import RobotConfig
 from lerobot.robots.utils import make_robot_from_config
 
-from lerobot_affordtraj.affordance.se3 import quat_to_matrix
+from lerobot_affordtraj.geometry.se3 import quat_to_matrix
 from lerobot_affordtraj.robots.affordtraj_ur7e import AffordTrajUR7eConfig
 from lerobot_affordtraj.robots.affordtraj_ur7e.affordtraj_ur7e import AffordTrajUR7e
 from lerobot_affordtraj.robots.affordtraj_ur7e.kinematics import (

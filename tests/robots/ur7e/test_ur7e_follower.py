@@ -20,7 +20,7 @@ import rtde_control
 import torch
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from lerobot_affordtraj.affordance.se3 import quat_to_matrix
+from lerobot_affordtraj.geometry.se3 import quat_to_matrix
 from lerobot_affordtraj.robots.affordtraj_ur7e import AffordTrajUR7eConfig
 from lerobot_affordtraj.robots.affordtraj_ur7e.affordtraj_ur7e import (
     AffordTrajUR7e,

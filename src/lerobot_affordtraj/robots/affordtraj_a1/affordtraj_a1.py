@@ -22,8 +22,8 @@ from lerobot.lerobot_types import RobotAction, RobotObservation
 from lerobot.robots.robot import Robot
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
-from ...affordance.se3 import quat_canonical, quat_normalize
 from ...cameras.records import store_camera_records
+from ...geometry.se3 import quat_canonical, quat_normalize
 from ..common import camera_features, disconnect_cameras, make_follower_cameras, read_cameras
 from ..safety import ActionRejectedError, SafeJointCommand
 from .config_affordtraj_a1 import (

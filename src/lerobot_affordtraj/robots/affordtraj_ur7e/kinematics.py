@@ -17,7 +17,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from ...affordance.se3 import quat_canonical, quat_normalize
+from ...geometry.se3 import quat_canonical, quat_normalize
 
 #: UR5e / UR7e nominal DH parameters (metres, radians).
 UR5E_DH_D = (0.1625, 0.0, 0.0, 0.1333, 0.0997, 0.0996)

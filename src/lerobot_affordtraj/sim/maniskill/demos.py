@@ -47,7 +47,8 @@ from ...constants import (
     OBS_CONTACT_POINT,
     OBS_OBJECT_POSE,
 )
-from ...dataset_features import affordtraj_features, depth_to_millimetres, memory_features
+from ...dataset_features import affordtraj_features, memory_features
+from ...geometry.camera import depth_to_millimetres
 from ...progress import progress, quiet_dataset_writes
 from .tasks import get_task_spec
 

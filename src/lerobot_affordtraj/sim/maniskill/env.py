@@ -16,7 +16,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from ...pointcloud import EmptyCloudError
+from ...geometry.pointcloud import EmptyCloudError
 from ...progress import sparse_warning_level
 from .observation import camera_rgb, maniskill_frame
 from .tasks import (

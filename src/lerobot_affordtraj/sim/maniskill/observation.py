@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from ...pointcloud import EmptyCloudError, prepare_point_cloud
+from ...geometry.pointcloud import EmptyCloudError, prepare_point_cloud
 from .tasks import (
     FRAME_EPISODE_STEP,
     FRAME_OBJECT_CENTER,

@@ -1,5 +1,6 @@
-"""RGB-D geometry shared by the perception backends: the pinhole camera, depth units, object clouds,
-and 4x4 <-> 7-D pose conversion (our convention: [x y z qw qx qy qz], see `affordance/se3.py`).
+"""The RGB-D camera: `PinholeCamera` (K and camera-to-world, validated once), `RGBDView` (one view of
+the target object), depth units and object clouds. OpenCV camera axes (x right, y down, z forward); depth
+is metres in memory, millimetres (uint16) where LeRobot stores it.
 
 Back-projection itself is `pointcloud.depth_to_points` (the one used for the policy's point cloud).
 """
@@ -7,10 +8,8 @@ Back-projection itself is `pointcloud.depth_to_points` (the one used for the pol
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from ..affordance.se3 import pose_to_matrix, quat_canonical, quat_normalize
-from ..pointcloud import depth_to_points
+from .pointcloud import depth_to_points
 
 #: Depth units of RealSense D4xx z16 frames (the `_depth` images LeRobot records): 1 mm.
 D4XX_DEPTH_SCALE = 0.001
@@ -49,6 +48,23 @@ class PinholeCamera:
             )
         self.cam_to_world = t
 
+    @classmethod
+    def from_record(cls, record: dict, source: str = "camera record") -> "PinholeCamera":
+        """From a camera's `calibration_record()` (what `meta/affordtraj_cameras.json` stores): K from
+        `intrinsics` (fx, fy, ppx, ppy), camera-to-world (robot base) from the 4x4 `extrinsics`."""
+        try:
+            intr = record["intrinsics"]
+            k = np.array([[intr["fx"], 0.0, intr["ppx"]], [0.0, intr["fy"], intr["ppy"]], [0.0, 0.0, 1.0]])
+            ext = np.asarray(record["extrinsics"], dtype=np.float64)
+        except (KeyError, TypeError) as err:
+            raise ValueError(
+                f"{source}: a camera record needs `intrinsics` (fx, fy, ppx, ppy) and a 4x4 `extrinsics` "
+                f"(camera -> base); missing {err}."
+            ) from err
+        if not record.get("depth_aligned_to_color", True):
+            raise ValueError(f"{source}: depth was not aligned to colour; record with align_depth_to_color=true.")
+        return cls(k, ext)
+
     @property
     def position(self) -> np.ndarray:
         """(3,) camera centre in the world frame."""
@@ -57,6 +73,25 @@ class PinholeCamera:
     def back_project(self, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Every pixel of a metric depth image in the world frame: (xyz (H*W, 3) float32, valid (H*W,) bool)."""
         return depth_to_points(depth_m, self.intrinsics, self.cam_to_world)
+
+
+@dataclass
+class RGBDView:
+    """One camera view of the target object.
+
+    Attributes:
+        rgb: (H, W, 3) uint8.
+        mask: (H, W) bool target-object mask.
+        depth: (H, W) metres (0 = no return); None when unavailable (privileged mode only).
+        intrinsics: (3, 3) K.
+        cam_to_world: (4, 4) camera -> point-cloud frame, OpenCV axes.
+    """
+
+    rgb: np.ndarray
+    mask: np.ndarray
+    depth: np.ndarray | None
+    intrinsics: np.ndarray
+    cam_to_world: np.ndarray
 
 
 def depth_to_meters(depth: np.ndarray, depth_scale: float = D4XX_DEPTH_SCALE) -> np.ndarray:
@@ -98,39 +133,15 @@ def object_points(depth_m: np.ndarray, mask: np.ndarray, camera: PinholeCamera) 
     return xyz[valid & mask[v0:v1, u0:u1].reshape(-1)]
 
 
-def matrix_to_quat(rotation: np.ndarray) -> np.ndarray:
-    """(3, 3) rotation matrix -> (4,) unit quaternion [qw qx qy qz], sign-canonical (qw >= 0), float64.
+def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
+    """(H, W) or (H, W, 1) depth in metres → (H, W, 1) uint16 millimetres, LeRobot's stored depth unit.
 
-    Shepperd's method (largest of the four squared components first), so it is stable near 180 deg.
+    No return (0, negative, NaN or inf) is stored as 0; beyond 65.535 m is clipped (no sensor here sees it).
     """
-    m = np.asarray(rotation, dtype=np.float64)
-    if m.shape != (3, 3) or not np.isfinite(m).all():
-        raise ValueError(f"matrix_to_quat needs a finite (3, 3) rotation, got shape {m.shape}.")
-    trace = np.trace(m)
-    diag = np.diag(m)
-    if trace >= diag.max():
-        s = 2.0 * np.sqrt(max(1.0 + trace, 0.0))
-        q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
-    elif diag.argmax() == 0:
-        s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
-        q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
-    elif diag.argmax() == 1:
-        s = 2.0 * np.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 0.0))
-        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
-    else:
-        s = 2.0 * np.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 0.0))
-        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
-    return quat_canonical(quat_normalize(torch.tensor(q, dtype=torch.float64))).numpy()
+    depth = np.asarray(depth_m, dtype=np.float64)
+    depth = depth.reshape(*depth.shape[:2], 1) if depth.ndim == 2 else depth
+    if depth.ndim != 3 or depth.shape[2] != 1:
+        raise ValueError(f"depth must be (H, W) or (H, W, 1) metres; got shape {depth.shape}.")
+    valid = np.isfinite(depth) & (depth > 0)
+    return np.where(valid, np.clip(np.round(depth * 1000.0), 0, 65535), 0).astype(np.uint16)
 
-
-def matrix_to_pose(transform: np.ndarray) -> np.ndarray:
-    """(4, 4) rigid transform -> (7,) pose [x y z qw qx qy qz] float64 (inverse of `se3.pose_to_matrix`)."""
-    t = np.asarray(transform, dtype=np.float64)
-    if t.shape != (4, 4):
-        raise ValueError(f"matrix_to_pose needs a (4, 4) transform, got shape {t.shape}.")
-    return np.concatenate([t[:3, 3], matrix_to_quat(t[:3, :3])])
-
-
-def pose_to_matrix_np(pose: np.ndarray) -> np.ndarray:
-    """(7,) pose -> (4, 4) float64 transform (numpy front of `se3.pose_to_matrix`)."""
-    return pose_to_matrix(torch.as_tensor(np.asarray(pose, dtype=np.float64))).numpy()

@@ -1,8 +1,10 @@
-"""SE(3) helpers on 7-D poses [x y z qw qx qy qz] (wxyz quaternions), batched torch, one definition each.
+"""SE(3) helpers on 7-D poses [x y z qw qx qy qz] (metres, wxyz quaternions), batched torch, one
+definition each, and the numpy 4x4 <-> 7-D conversions of the perception backends.
 
 A pose T maps points from its local frame to its parent frame: T(p) = R(q) p + t.
 """
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -173,3 +175,41 @@ def perturb_poses(poses: Tensor, translation_std: float, rotation_std_deg: float
     angle = torch.deg2rad(torch.tensor(rotation_std_deg, dtype=poses.dtype)) * randn(*lead, 1)
     dq = torch.cat([torch.cos(angle / 2), axis * torch.sin(angle / 2)], dim=-1)
     return torch.cat([t, quat_canonical(quat_mul(dq, poses[..., 3:]))], dim=-1)
+
+
+def matrix_to_quat(rotation: np.ndarray) -> np.ndarray:
+    """(3, 3) rotation matrix -> (4,) unit quaternion [qw qx qy qz], sign-canonical (qw >= 0), float64.
+
+    Shepperd's method (largest of the four squared components first), so it is stable near 180 deg.
+    """
+    m = np.asarray(rotation, dtype=np.float64)
+    if m.shape != (3, 3) or not np.isfinite(m).all():
+        raise ValueError(f"matrix_to_quat needs a finite (3, 3) rotation, got shape {m.shape}.")
+    trace = np.trace(m)
+    diag = np.diag(m)
+    if trace >= diag.max():
+        s = 2.0 * np.sqrt(max(1.0 + trace, 0.0))
+        q = [s / 4, (m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s]
+    elif diag.argmax() == 0:
+        s = 2.0 * np.sqrt(max(1.0 + m[0, 0] - m[1, 1] - m[2, 2], 0.0))
+        q = [(m[2, 1] - m[1, 2]) / s, s / 4, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s]
+    elif diag.argmax() == 1:
+        s = 2.0 * np.sqrt(max(1.0 + m[1, 1] - m[0, 0] - m[2, 2], 0.0))
+        q = [(m[0, 2] - m[2, 0]) / s, (m[0, 1] + m[1, 0]) / s, s / 4, (m[1, 2] + m[2, 1]) / s]
+    else:
+        s = 2.0 * np.sqrt(max(1.0 + m[2, 2] - m[0, 0] - m[1, 1], 0.0))
+        q = [(m[1, 0] - m[0, 1]) / s, (m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, s / 4]
+    return quat_canonical(quat_normalize(torch.tensor(q, dtype=torch.float64))).numpy()
+
+
+def matrix_to_pose(transform: np.ndarray) -> np.ndarray:
+    """(4, 4) rigid transform -> (7,) pose [x y z qw qx qy qz] float64 (inverse of `pose_to_matrix`)."""
+    t = np.asarray(transform, dtype=np.float64)
+    if t.shape != (4, 4):
+        raise ValueError(f"matrix_to_pose needs a (4, 4) transform, got shape {t.shape}.")
+    return np.concatenate([t[:3, 3], matrix_to_quat(t[:3, :3])])
+
+
+def pose_to_matrix_np(pose: np.ndarray) -> np.ndarray:
+    """(7,) pose -> (4, 4) float64 transform (numpy front of `pose_to_matrix`)."""
+    return pose_to_matrix(torch.as_tensor(np.asarray(pose, dtype=np.float64))).numpy()
