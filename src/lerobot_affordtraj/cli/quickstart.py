@@ -41,9 +41,8 @@ class QuickstartConfig:
     demo_seed: First demo seed.
     steps: Training steps.
     batch_size: Training batch size.
-    num_workers: Data-loader workers. 0 (load in the training process) is the fastest on a 2-core machine:
-        measured 0.67 s/step against 1.8 s/step with 2 workers, whose processes compete with training for
-        the cores (the fast dataset path leaves little loading work to hide).
+    num_workers: Data-loader workers. 0 (load in the training process) is the fastest on a 2-core machine,
+        where worker processes compete with training for the cores (docs/maniskill.md, "Training speed").
     eval_episodes: Held-out evaluation episodes.
     eval_seed: First evaluation seed (demo seeds start at demo_seed; keep them disjoint).
     anchor_mode: "perception" (RGB-D retrieval + transfer at eval; needs env.perception) or "privileged".
