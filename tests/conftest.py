@@ -1,45 +1,10 @@
-"""Shared fixtures: a real synthetic LeRobotDataset and helpers to run LeRobot's own CLIs."""
-
-import os
-import subprocess
-import sys
-from pathlib import Path
+"""Shared fixtures: real synthetic LeRobotDatasets and an affordance memory built by the real CLI."""
 
 import pytest
 
 from lerobot_affordtraj.synthetic import make_synthetic_dataset
 
-REPO_ID = "local/affordtraj_synthetic"
-BIN = Path(sys.executable).parent
-
-
-def offline_env(tmp_root: Path) -> dict:
-    """Environment for CLI subprocesses: no network, no wandb, a private HF cache."""
-    env = dict(os.environ)
-    env.update(
-        HF_HUB_OFFLINE="1",
-        HF_DATASETS_OFFLINE="1",
-        WANDB_MODE="disabled",
-        HF_HOME=str(tmp_root / "hf_home"),
-        PYTHONUNBUFFERED="1",
-    )
-    return env
-
-
-def run_cli(name: str, args: list[str], tmp_root: Path, timeout: float = 600,
-            extra_env: dict | None = None) -> subprocess.CompletedProcess:
-    """Run an installed console script (e.g. `lerobot-train`) of this venv; fail with its output."""
-    proc = subprocess.run(
-        [str(BIN / name), *args],
-        env={**offline_env(tmp_root), **(extra_env or {})},
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-    )
-    if proc.returncode != 0:
-        pytest.fail(f"{name} {' '.join(args)} exited {proc.returncode}\n--- stdout\n{proc.stdout[-6000:]}\n"
-                    f"--- stderr\n{proc.stderr[-6000:]}")
-    return proc
+from .helpers import REPO_ID, run_cli
 
 
 @pytest.fixture(scope="session")

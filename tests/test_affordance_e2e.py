@@ -9,10 +9,11 @@ import sys
 import cv2
 import numpy as np
 import pytest
-from conftest import REPO_ID, offline_env, run_cli
 from safetensors import safe_open
 
 from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene
+
+from .helpers import REPO_ID, offline_env, run_cli
 
 pytestmark = pytest.mark.slow  # real CLIs end to end
 

@@ -7,8 +7,6 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import REPO_ID, run_cli
-from test_anchor import make_step, run_step, scene_observation
 
 from lerobot_affordtraj.affordance.memory import AffordanceMemory, load_memory
 from lerobot_affordtraj.constants import (
@@ -19,6 +17,8 @@ from lerobot_affordtraj.constants import (
 )
 from lerobot_affordtraj.geometry.se3 import pose_apply, pose_compose, pose_inverse
 from lerobot_affordtraj.synthetic import SEG_BOX
+
+from .helpers import REPO_ID, make_step, run_cli, run_step, scene_observation
 
 
 def test_memory_holds_each_demos_motion_relative_to_its_first_pose(memory_file, camera_dataset):
@@ -74,7 +74,7 @@ def test_replay_without_demo_motions_is_refused(memory_file):
 
 
 def test_the_model_holds_the_contact_at_its_first_frame_position(synthetic_dataset):
-    from helpers import make_tiny_policy
+    from .helpers import make_tiny_policy
 
     policy, _, _ = make_tiny_policy(synthetic_dataset, conditioning="afforddp")
     t0 = torch.tensor([[0.1, 0.0, 0.02, 1, 0, 0, 0]])

@@ -11,29 +11,9 @@ from lerobot.lerobot_types import TransitionKey
 from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
 from lerobot_affordtraj.affordance.memory import load_memory, save_memory
 from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
-from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
+from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK
 
-
-def scene_observation(seed: int, t: int = 0, camera: bool = True) -> tuple[SyntheticScene, dict]:
-    """A batch-1 observation of a fresh scene (what preprocess_observation hands the preprocessor)."""
-    scene = SyntheticScene.sample(np.random.default_rng(seed))
-    frame = scene.frame(t, scene.ee0, 64, camera=camera)
-    obs = {k: torch.as_tensor(np.asarray(v, dtype=np.float32)).unsqueeze(0) for k, v in frame.items()}
-    if camera:
-        obs["observation.images.top"] = obs["observation.images.top"].permute(0, 3, 1, 2) / 255.0
-    obs[OBS_EPISODE_STEP] = torch.tensor([[float(t)]])
-    return scene, obs
-
-
-def run_step(step, obs, task=SYNTHETIC_TASK):
-    out = step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: {"task": [task]}})
-    return out[TransitionKey.OBSERVATION]
-
-
-def make_step(memory_file, **kwargs):
-    step = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX], **kwargs)
-    step.set_memory(load_memory(memory_file))
-    return step
+from .helpers import make_step, run_step, scene_observation
 
 
 def test_memory_file_round_trip(memory_file, tmp_path):
@@ -50,7 +30,7 @@ def test_memory_file_round_trip(memory_file, tmp_path):
 def test_build_memory_refuses_to_overwrite(camera_dataset, memory_file, tmp_path):
     import subprocess
 
-    from conftest import BIN, offline_env
+    from .helpers import BIN, offline_env
 
     proc = subprocess.run(
         [str(BIN / "affordtraj-build-memory"), f"--dataset.repo_id={camera_dataset.repo_id}",

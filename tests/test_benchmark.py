@@ -55,7 +55,7 @@ def test_a_torn_last_line_is_skipped(tmp_path, caplog):
 @pytest.mark.slow
 def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
     pytest.importorskip("mani_skill")
-    from conftest import run_cli
+    from .helpers import run_cli
 
     out = tmp_path / "bench"
     # An interrupted earlier run of the `full` cell: its directory exists without a record.

@@ -9,7 +9,6 @@ from types import SimpleNamespace
 import huggingface_hub
 import pytest
 import torch
-from helpers import frame_observation, make_tiny_policy, training_batch
 from lerobot.configs.default import DatasetConfig
 from lerobot.configs.train import TrainPipelineConfig
 from lerobot.policies.factory import make_pre_post_processors
@@ -17,23 +16,13 @@ from safetensors.torch import load_file, save_file
 
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
-INFERENCE_FILES = {
-    "config.json",
-    "model.safetensors",
-    "policy_preprocessor.json",
-    "policy_preprocessor_step_4_normalizer_processor.safetensors",
-    "policy_preprocessor_step_5_affordtraj_geometry_normalizer.safetensors",
-    "policy_postprocessor.json",
-    "policy_postprocessor_step_0_unnormalizer_processor.safetensors",
-}
-
-
-def assert_state_dict_keys_match(policy: torch.nn.Module, checkpoint_dir: Path) -> None:
-    """Fail on any missing or unexpected key (LeRobot's from_pretrained only warns)."""
-    saved = set(load_file(str(checkpoint_dir / "model.safetensors")))
-    expected = set(policy.state_dict())
-    missing, unexpected = sorted(expected - saved), sorted(saved - expected)
-    assert not missing and not unexpected, f"missing keys {missing}, unexpected keys {unexpected}"
+from .helpers import (
+    INFERENCE_FILES,
+    assert_state_dict_keys_match,
+    frame_observation,
+    make_tiny_policy,
+    training_batch,
+)
 
 
 def actions_for(policy, pre, post, dataset, seed=7, steps=10):

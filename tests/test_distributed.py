@@ -2,12 +2,11 @@
 
 import pytest
 import torch
-from conftest import BIN, REPO_ID, run_cli
-from helpers import frame_observation
 from lerobot.policies.factory import make_pre_post_processors
-from test_checkpoint import assert_state_dict_keys_match
 
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+from .helpers import BIN, REPO_ID, assert_state_dict_keys_match, frame_observation, run_cli
 
 
 @pytest.mark.slow

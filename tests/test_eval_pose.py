@@ -7,11 +7,12 @@ import json
 import numpy as np
 import pytest
 import torch
-from conftest import run_cli
 
 from lerobot_affordtraj.geometry.se3 import constant_velocity
 from lerobot_affordtraj.pose_eval import EpisodePoses, episode_errors, hold_last, summarize
 from lerobot_affordtraj.synthetic import make_synthetic_dataset
+
+from .helpers import run_cli
 
 LENGTH, ONSET = 24, 17  # the box rests for 17 steps, then slides (frames 18..23 move)
 
@@ -76,9 +77,9 @@ def test_pose_model_trained_by_lerobot_train_beats_hold_last_on_late_motion(tmp_
 
 
 def test_checkpoint_without_pose_model_is_refused(synthetic_dataset, tmp_path):
-    from helpers import make_tiny_policy
-
     from lerobot_affordtraj.cli.eval_pose import PosePredictor
+
+    from .helpers import make_tiny_policy
 
     policy, pre, _ = make_tiny_policy(synthetic_dataset, conditioning="dp3")
     policy.save_pretrained(tmp_path / "ckpt")

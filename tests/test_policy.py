@@ -2,10 +2,11 @@
 
 import pytest
 import torch
-from helpers import frame_observation, make_tiny_policy, training_batch
 
 from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
 from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_POINTCLOUD, OBS_STATE
+
+from .helpers import frame_observation, make_tiny_policy, training_batch
 
 
 @pytest.mark.parametrize("conditioning", sorted(CONDITIONING_MODES))
@@ -154,11 +155,12 @@ def test_missing_input_at_inference_names_key(synthetic_dataset):
 
 
 def test_dataset_lacking_required_feature_names_key_and_fix(synthetic_dataset):
-    from helpers import TINY
     from lerobot.utils.feature_utils import dataset_to_policy_features
 
     from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
     from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+    from .helpers import TINY
 
     features = dataset_to_policy_features(synthetic_dataset.meta.features)
     cfg = AffordTrajConfig(**TINY, conditioning="full")

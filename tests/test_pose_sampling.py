@@ -3,10 +3,11 @@ action loss exactly the samples LeRobot's sampler gives it with drop_n_last_fram
 
 import pytest
 import torch
-from helpers import make_tiny_policy, training_batch
 
 from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
 from lerobot_affordtraj.constants import ACTION
+
+from .helpers import make_tiny_policy, training_batch
 
 LENGTH = 24  # the synthetic fixture's episode length
 # Frames 0, 16, 17, 20, 23 of episode 0 and 3, 22 of episode 1.

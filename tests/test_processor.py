@@ -2,7 +2,6 @@
 
 import pytest
 import torch
-from helpers import frame_observation, make_tiny_policy
 from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_affordtraj.constants import (
@@ -14,6 +13,8 @@ from lerobot_affordtraj.constants import (
     OBS_STATE,
 )
 from lerobot_affordtraj.processor_affordtraj import GEOMETRY_NORMALIZER_NAME, AffordTrajGeometryNormalizerStep
+
+from .helpers import frame_observation, make_tiny_policy
 
 
 def test_standard_steps_are_kept(synthetic_dataset):

@@ -5,13 +5,12 @@ import shutil
 
 import pytest
 import torch
-from conftest import REPO_ID, run_cli
-from helpers import frame_observation
 from lerobot.policies.factory import make_pre_post_processors
-from test_checkpoint import INFERENCE_FILES, assert_state_dict_keys_match
 
 from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+from .helpers import INFERENCE_FILES, REPO_ID, assert_state_dict_keys_match, frame_observation, run_cli
 
 
 def _pretrained_dir(output_dir, step=20):

@@ -13,7 +13,8 @@ import sysconfig
 from pathlib import Path
 
 import pytest
-from conftest import REPO_ID, offline_env
+
+from .helpers import REPO_ID, offline_env
 
 REPO = Path(__file__).resolve().parents[1]
 OWN = ("lerobot_policy_affordtraj", "__editable__.lerobot_policy_affordtraj", "__editable___lerobot_policy_affordtraj")

@@ -18,7 +18,6 @@ import time
 
 import numpy as np
 import pytest
-from cameras.recording import Box, Plane, intrinsics_from_fov, look_at, write_recording
 from lerobot.cameras.configs import CameraConfig
 from lerobot.cameras.utils import make_cameras_from_configs
 from lerobot.utils.errors import DeviceNotConnectedError
@@ -32,6 +31,8 @@ from lerobot_affordtraj.cameras.realsense_rgbd import (
     check_realsense_supported,
     depth_to_millimetres,
 )
+
+from .recording import Box, Plane, intrinsics_from_fov, look_at, write_recording
 
 pytest.importorskip("pyrealsense2")
 

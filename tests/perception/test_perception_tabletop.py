@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from rgbd_scenes import Box, iou, make_camera, render, rotation, transform
 
 from lerobot_affordtraj.geometry.camera import PinholeCamera
 from lerobot_affordtraj.perception import ObjectLostError, TabletopSegmenterConfig, make_segmenter
@@ -15,6 +14,8 @@ from lerobot_affordtraj.perception.tabletop import (
     voxel_clusters,
 )
 from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene
+
+from .rgbd_scenes import Box, iou, make_camera, render, rotation, transform
 
 RED = Box(transform(rotation((0, 0, 1), 0.3), (0.0, -0.08, 0.04)), (0.04, 0.04, 0.04), (200, 30, 30))
 GREEN = Box(transform(rotation((0, 0, 1), -0.2), (-0.05, 0.1, 0.03)), (0.03, 0.05, 0.03), (30, 170, 40))

@@ -4,7 +4,6 @@ the FoundationPose adapter's error paths; 4x4 <-> 7-D pose conversion."""
 import numpy as np
 import pytest
 import torch
-from rgbd_scenes import Box, make_camera, pose_errors, render, rotation, transform
 
 from lerobot_affordtraj.geometry.camera import PinholeCamera, depth_to_meters, object_points
 from lerobot_affordtraj.geometry.se3 import matrix_to_pose, pose_to_matrix, pose_to_matrix_np
@@ -15,6 +14,8 @@ from lerobot_affordtraj.perception import (
     make_segmenter,
     make_tracker,
 )
+
+from .rgbd_scenes import Box, make_camera, pose_errors, render, rotation, transform
 
 RED = (200, 30, 30)
 DISTRACTOR = Box(transform(rotation((0, 0, 1), -0.2), (-0.05, 0.14, 0.03)), (0.03, 0.05, 0.03), (30, 170, 40))

@@ -5,7 +5,8 @@ import json
 from pathlib import Path
 
 import numpy as np
-from cameras.recording import Box, Plane, intrinsics_from_fov, look_at, write_recording
+
+from ..cameras.recording import Box, Plane, intrinsics_from_fov, look_at, write_recording
 
 CUBE_CENTER = (0.45, 0.02, 0.025)
 CUBE_SIZE = 0.05

@@ -9,8 +9,8 @@ import sys
 from pathlib import Path
 
 import pytest
-from conftest import run_cli
 
+from ..helpers import run_cli
 from .a1_scene import WORKSPACE_MAX, WORKSPACE_MIN, write_scene_recording
 
 pytest.importorskip("grpc")

@@ -25,8 +25,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cameras.recording import Box, intrinsics_from_fov, write_recording
 
+from ..cameras.recording import Box, intrinsics_from_fov, write_recording
 from .a1_scene import CUBE_CENTER, CUBE_SIZE, WORKSPACE_MAX, WORKSPACE_MIN, scene, write_scene_recording
 from .ur7e_rig import (
     Q0,
@@ -113,10 +113,10 @@ def test_camera_frames_stop_mid_recording_ur7e(tmp_path, scene_files):
 
 def test_camera_frames_stop_mid_recording_a1(tmp_path, scene_files):
     """The same on the A1 (in-process fake runtime): the follower's COMMAND session is closed (motion disabled)."""
-    from a1.fake_runtime import FakeA1Runtime, FakeA1Server, pb
-
     from lerobot_affordtraj.cameras import RealSenseRGBDCameraConfig
     from lerobot_affordtraj.robots.affordtraj_a1 import AffordTrajA1Config
+
+    from ..robots.a1.fake_runtime import FakeA1Runtime, FakeA1Server, pb
 
     _, calib, _ = scene_files
     bag, _ = write_scene_recording(tmp_path, num_frames=12, name="short")
@@ -201,7 +201,6 @@ def checkpoint(tmp_path_factory, scene_files):
     """A policy checkpoint with the `affordtraj_rgbd_perception` step, made from one recorded episode the way
     `lerobot-train` makes one (`make_policy` + `make_pre_post_processors`, saved with `save_pretrained`) but
     without optimisation steps: the fault tests need the rollout's perception, not a trained policy."""
-    from helpers import make_tiny_policy
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.scripts.lerobot_record import record
 
@@ -209,6 +208,8 @@ def checkpoint(tmp_path_factory, scene_files):
     from lerobot_affordtraj.affordance.memory import save_memory
     from lerobot_affordtraj.cli.build_memory import build_memory_from_dataset
     from lerobot_affordtraj.real.enrich import PerceptionSettings, enrich_dataset
+
+    from ..helpers import make_tiny_policy
 
     bag, calib, teleop = scene_files
     tmp = tmp_path_factory.mktemp("ckpt")

@@ -12,8 +12,8 @@ import json
 import logging
 
 import pytest
-from conftest import run_cli
 
+from ..helpers import run_cli
 from .a1_scene import WORKSPACE_MAX, WORKSPACE_MIN, write_scene_recording
 from .ur7e_rig import (
     FPS,

@@ -23,7 +23,6 @@ import logging
 import multiprocessing
 import re
 import signal
-import sys
 import threading
 import time
 from dataclasses import dataclass, field
@@ -39,13 +38,8 @@ from lerobot_affordtraj.robots.affordtraj_ur7e import AffordTrajUR7eConfig
 from lerobot_affordtraj.robots.affordtraj_ur7e.config_affordtraj_ur7e import GRIPPER_NAME, JOINT_NAMES
 from lerobot_affordtraj.robots.affordtraj_ur7e.kinematics import forward_kinematics
 
-# The UR7e fakes live with the follower's own tests (`tests/robots` is a rootdir, not a package, as pytest
-# imports it); the fake RTDE server's process is spawned, so its module must be importable by that name.
-_ROBOT_TESTS = str(Path(__file__).parents[1] / "robots")
-if _ROBOT_TESTS not in sys.path:
-    sys.path.insert(0, _ROBOT_TESTS)
-from ur7e.fake_robotiq import FakeRobotiq
-from ur7e.fake_rtde_server import FakeRTDEServer
+from ..robots.ur7e.fake_robotiq import FakeRobotiq  # the follower's own fakes
+from ..robots.ur7e.fake_rtde_server import FakeRTDEServer
 
 #: The real class (the rig replaces the module attribute with an autospec of it).
 RTDEControlInterface = rtde_control.RTDEControlInterface

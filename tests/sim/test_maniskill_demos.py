@@ -118,7 +118,7 @@ def test_lerobot_dataset_viz_opens_our_datasets(pushcube, tmp_path, suffix):
     """LeRobot's own viewer (the `viz` extra: rerun) on the demos and on the RGB-D memory dataset, in rerun's
     save mode (an .rrd file instead of a viewer window)."""
     pytest.importorskip("rerun", reason="the viz extra (rerun-sdk) is not installed")
-    from conftest import run_cli
+    from ..helpers import run_cli
 
     root = Path(f"{pushcube[0]}{suffix}")
     out = tmp_path / "rrd"

@@ -18,8 +18,6 @@ from lerobot_affordtraj.robots.affordtraj_a1.config_affordtraj_a1 import ACTION_
 from lerobot_affordtraj.teleoperators import AffordTrajA1LeaderConfig  # noqa: E402
 from lerobot_affordtraj.teleoperators.affordtraj_a1_leader.affordtraj_a1_leader import AffordTrajA1Leader  # noqa: E402
 
-from .test_affordtraj_a1 import connect, make_config, runtime, server, socket_path  # noqa: E402,F401
-
 LEADER_MOTORS = [f"joint{i}" for i in range(6)] + ["gripper"]
 
 

@@ -3,14 +3,11 @@
 import itertools
 import logging
 import math
-import shutil
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from dataclasses import dataclass
-from pathlib import Path
 
 import draccus
 import numpy as np
@@ -33,6 +30,7 @@ from lerobot_affordtraj.robots.affordtraj_a1.config_affordtraj_a1 import (
 )
 from lerobot_affordtraj.robots.safety import ActionRejectedError
 
+from .a1_helpers import make_config, wait_for
 from .fake_runtime import GRIPPER, JOINTS, TCP_NAMES, FakeA1Runtime, FakeA1Server
 
 BIG_STEP = [10.0] * 6  # no per-step cap, to look at clamping alone
@@ -46,73 +44,10 @@ def no_thread_left_behind():
     )
 
 
-@pytest.fixture
-def socket_path(tmp_path):
-    """A unix socket path short enough for AF_UNIX (and the protocol package's 100-byte rule)."""
-    path = tmp_path / "a1.sock"
-    if len(str(path).encode()) <= 100:
-        yield str(path)
-        return
-    short = tempfile.mkdtemp(dir="/tmp", prefix="a1-")
-    yield f"{short}/a1.sock"
-    shutil.rmtree(short, ignore_errors=True)
-
-
-@pytest.fixture
-def runtime():
-    # Generous session timeouts so that a slow shared CPU never expires a session mid-test; the tests about
-    # expiry build their own runtime with the stock (or shorter) timeouts.
-    return FakeA1Runtime(lease_timeout_s=5.0, command_timeout_s=3.0)
-
-
-@pytest.fixture
-def server(runtime, socket_path):
-    srv = FakeA1Server(runtime, socket_path)
-    yield srv
-    srv.stop()
-
-
-def make_config(endpoint: str, tmp_path: Path, **overrides) -> AffordTrajA1Config:
-    kwargs = {
-        "endpoint": endpoint,
-        "calibration_dir": tmp_path / "calibration",
-        "connect_timeout_s": 2.0,
-        "rpc_timeout_s": 0.5,
-        "heartbeat_period_s": 0.05,
-    }
-    kwargs.update(overrides)
-    return AffordTrajA1Config(**kwargs)
-
-
-@pytest.fixture
-def connect(server, tmp_path):
-    """connect(**config overrides) -> a connected follower, disconnected at teardown."""
-    robots = []
-
-    def _connect(**overrides):
-        robot = AffordTrajA1(make_config(server.endpoint, tmp_path, **overrides))
-        robot.connect()
-        robots.append(robot)
-        return robot
-
-    yield _connect
-    for robot in robots:
-        robot.disconnect()
-
-
 def action_from(obs: dict, **changes) -> dict:
     action = {n: obs[n] for n in ACTION_NAMES}
     action.update({k.replace("__", "."): v for k, v in changes.items()})
     return action
-
-
-def wait_for(predicate, timeout=2.0):
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
 
 
 # ---------------------------------------------------------------------------- config, registration, features

@@ -9,136 +9,25 @@
   `fake_camera.py`): one with `read_rgbd`, one colour only.
 """
 
-import datetime
 import math
 import time
-from unittest.mock import create_autospec
 
 import numpy as np
 import pytest
-import rtde_control
 import torch
 from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
 
 from lerobot_affordtraj.geometry.se3 import quat_to_matrix
-from lerobot_affordtraj.robots.affordtraj_ur7e import AffordTrajUR7eConfig
 from lerobot_affordtraj.robots.affordtraj_ur7e.affordtraj_ur7e import (
-    AffordTrajUR7e,
     ControlDeadlineError,
     SafetyStopError,
-    rtde_driver_from_config,
 )
 from lerobot_affordtraj.robots.affordtraj_ur7e.kinematics import forward_kinematics
 from lerobot_affordtraj.robots.safety import ActionRejectedError
 
 from .config_fake_camera import UR7eTestColorCameraConfig, UR7eTestRGBDCameraConfig
-from .fake_robotiq import FakeRobotiq
 from .fake_rtde_server import FakeRTDEServer
-
-Q0 = (0.1, -1.6, 1.5, -1.4, -1.57, 0.2)
-JOINTS = [f"joint_{i}.pos" for i in range(1, 7)]
-#: Every RTDEControlInterface method that can move the arm.
-MOTION_METHODS = (
-    "servoJ",
-    "servoL",
-    "servoC",
-    "speedJ",
-    "speedL",
-    "moveJ",
-    "moveL",
-    "moveJ_IK",
-    "moveL_FK",
-    "movePath",
-    "moveUntilContact",
-    "forceMode",
-    "directTorque",
-    "teachMode",
-    "freedriveMode",
-    "jogStart",
-    "toolContact",
-    "sendCustomScript",
-    "sendCustomScriptFile",
-    "sendCustomScriptFunction",
-)
-
-
-# ---------------------------------------------------------------- fixtures
-@pytest.fixture(scope="module")
-def controller():
-    with FakeRTDEServer(q0=Q0) as fake:
-        yield fake
-
-
-@pytest.fixture
-def fake_ur(controller):
-    controller.set_q(Q0)
-    controller.set_protective_stop(False)
-    controller.freeze(False)
-    yield controller
-    controller.set_protective_stop(False)
-    controller.freeze(False)
-
-
-@pytest.fixture
-def gripper_server():
-    with FakeRobotiq(active=True, position=51) as fake:
-        yield fake
-
-
-@pytest.fixture
-def control():
-    mock = create_autospec(rtde_control.RTDEControlInterface, instance=True)
-    for name in ("servoJ", "servoStop", "setWatchdog", "kickWatchdog"):
-        getattr(mock, name).return_value = True
-    mock.initPeriod.return_value = datetime.timedelta(
-        seconds=42.0
-    )  # what ur_rtde returns: a steady-clock time
-    return mock
-
-
-@pytest.fixture
-def make_robot(tmp_path, fake_ur, gripper_server, control):
-    robots = []
-    factory_calls = []
-
-    def build(server=None, **overrides):
-        server = server or fake_ur
-        kwargs = {
-            "robot_ip": server.host,
-            "gripper_ip": gripper_server.host,
-            "gripper_port": gripper_server.port,
-            "calibration_dir": tmp_path,
-            "receive_frequency": 125.0,  # light on the shared CPUs
-            # Generous limits: a loaded machine (CI beside a training run) takes over 1 s for one cycle.
-            # The tests of each limit set their own small value and provoke it.
-            "state_timeout_s": 10.0,
-            "cycle_deadline_s": 10.0,
-            "gripper_timeout_s": 10.0,
-        }
-        kwargs.update(overrides)
-        cfg = AffordTrajUR7eConfig(**kwargs)
-
-        def control_factory(host, frequency, external):
-            factory_calls.append((host, frequency, external))
-            return control
-
-        robot = AffordTrajUR7e(cfg, driver=rtde_driver_from_config(cfg, control_factory=control_factory))
-        robot.factory_calls = factory_calls
-        robots.append(robot)
-        return robot
-
-    yield build
-    for robot in robots:
-        robot.disconnect()
-
-
-def wait_for(predicate, timeout=30.0, what="condition"):
-    """Poll `predicate` until it holds; the timeout only bounds a hang (a fast machine returns at once)."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"{what} not reached within {timeout} s")
-        time.sleep(0.01)
+from .ur7e_helpers import JOINTS, MOTION_METHODS, Q0, wait_for
 
 
 def action_from(obs, **changes) -> dict:

@@ -18,17 +18,7 @@ from lerobot_affordtraj.teleoperators.affordtraj_ur7e_freedrive.affordtraj_ur7e_
     AffordTrajUR7eFreedrive,
 )
 
-from .test_ur7e_follower import (  # noqa: F401  (fixtures)
-    JOINTS,
-    MOTION_METHODS,
-    Q0,
-    control,
-    controller,
-    fake_ur,
-    gripper_server,
-    make_robot,
-    wait_for,
-)
+from .ur7e_helpers import JOINTS, MOTION_METHODS, Q0, wait_for
 
 
 @pytest.fixture
