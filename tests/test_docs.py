@@ -9,7 +9,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _pages():
-    return [REPO / "README.md", *sorted((REPO / "docs").glob("*.md")), *sorted((REPO / "examples").rglob("*.md"))]
+    return [REPO / "README.md", *sorted((REPO / "docs").rglob("*.md")), *sorted((REPO / "examples").rglob("*.md"))]
 
 
 def test_front_page_holds_the_two_commands_and_the_results_picture():
@@ -40,3 +40,16 @@ def test_no_internal_ticket_numbers():
                     r"(lerobot|maniskill|huggingface)\S*\s+issues?", line, re.IGNORECASE):
                 hits.append(f"{rel}:{n}: {line.strip()}")
     assert not hits, hits
+
+
+def test_readme_layout_matches_the_source_tree():
+    """The README's Layout section: one line a folder; every folder it names exists, and every subpackage of
+    src/lerobot_affordtraj (and the task registry's folder) has its line."""
+    text = (REPO / "README.md").read_text()
+    block = text.split("## Layout", 1)[1].split("```")[1]
+    named = {m.rstrip("/") for m in re.findall(r"^(src/\S+/)", block, re.M)}
+    assert all((REPO / path).is_dir() for path in named), sorted(p for p in named if not (REPO / p).is_dir())
+    package = REPO / "src" / "lerobot_affordtraj"
+    folders = {f"src/lerobot_affordtraj/{p.parent.name}" for p in package.glob("*/__init__.py")}
+    folders |= {"src/lerobot_affordtraj", "src/lerobot_policy_affordtraj", "src/lerobot_affordtraj/sim/maniskill/tasks"}
+    assert folders <= named, sorted(folders - named)
