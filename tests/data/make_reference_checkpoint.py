@@ -7,6 +7,10 @@ checkpoints saved before a refactoring keep loading and acting the same. Regener
 *meant* to alter saved checkpoints, and say so in the commit. Run from the repository root:
 
     .venv/bin/python tests/data/make_reference_checkpoint.py
+    .venv/bin/python tests/data/make_reference_checkpoint.py --check   # retrain, compare, write nothing
+
+`--check` retrains the 20 steps with today's code and compares the weights with the committed ones tensor
+by tensor: a refactoring that should not change training must print "bit-identical".
 """
 
 import json
@@ -92,9 +96,25 @@ def record_io(checkpoint: Path) -> dict[str, torch.Tensor]:
     return tensors
 
 
+def check() -> None:
+    from safetensors.torch import load_file
+
+    with tempfile.TemporaryDirectory() as tmp:
+        fresh = load_file(str(train(Path(tmp)) / "model.safetensors"))
+    committed = load_file(str(OUT / "model.safetensors"))
+    if set(fresh) != set(committed):
+        raise SystemExit(f"different tensors: {sorted(set(fresh) ^ set(committed))}")
+    worst = max(float((fresh[k].double() - committed[k].double()).abs().max()) for k in committed)
+    same = all(torch.equal(fresh[k], committed[k]) for k in committed)
+    print("bit-identical" if same else f"differs: max |w - w_committed| = {worst:.3e}", f"({len(committed)} tensors)")
+
+
 def main() -> None:
     from lerobot_affordtraj.sim.synthetic_env import SyntheticReachEnv
 
+    if "--check" in sys.argv[1:]:
+        check()
+        return
     with tempfile.TemporaryDirectory() as tmp:
         checkpoint = train(Path(tmp))
         if OUT.exists():
