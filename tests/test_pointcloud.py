@@ -59,7 +59,10 @@ def test_invalid_points_crop_and_segmentation_are_removed():
     assert len(kept_rows) == 64  # exact FPS: no duplicates when enough points
 
 
-def test_fewer_valid_points_than_n_resamples_with_warning_no_zero_padding(caplog):
+def test_fewer_valid_points_than_n_resamples_with_warning_no_zero_padding(caplog, monkeypatch):
+    from lerobot_affordtraj.geometry import pointcloud
+
+    monkeypatch.setattr(pointcloud, "_RESAMPLED_CLOUDS", 0)  # the first such cloud of the process warns
     xyz, rgb = _cloud(40)
     xyz += 3.0  # no point near the origin, so a zero row would stand out
     with caplog.at_level(logging.WARNING):
@@ -68,6 +71,11 @@ def test_fewer_valid_points_than_n_resamples_with_warning_no_zero_padding(caplog
     assert out.shape == (100, 6)
     assert not (np.abs(out[:, :3]) < 1e-6).all(axis=1).any()
     assert {tuple(r) for r in out[:, :3].tolist()} == {tuple(r) for r in xyz.tolist()}
+    caplog.clear()
+    with caplog.at_level(logging.WARNING):
+        for _ in range(9):  # the 2nd ... 10th: only the 10th warns, with the count
+            prepare_point_cloud(xyz, rgb, 100)
+    assert [r.getMessage().count("(10 such clouds") for r in caplog.records] == [1]
 
 
 def test_no_valid_point_names_the_filter():

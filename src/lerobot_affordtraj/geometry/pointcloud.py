@@ -10,7 +10,11 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from ..progress import sparse_warning_level  # a leaf module (logging only)
+
 logger = logging.getLogger(__name__)
+#: Clouds of this process that had fewer valid points than asked for (each warned about sparsely).
+_RESAMPLED_CLOUDS = 0
 
 
 class EmptyCloudError(ValueError):
@@ -159,10 +163,13 @@ def prepare_point_cloud(
     elif idx.size >= num_points:
         chosen = farthest_point_sample(points[:, :3], num_points)
     else:
-        logger.warning(
-            "prepare_point_cloud: only %d valid points for num_points=%d; resampling with replacement.",
-            idx.size,
-            num_points,
+        global _RESAMPLED_CLOUDS
+        _RESAMPLED_CLOUDS += 1
+        logger.log(
+            sparse_warning_level(_RESAMPLED_CLOUDS),
+            "prepare_point_cloud: only %d valid points for num_points=%d; resampling with replacement "
+            "(%d such clouds in this process, warned at the 1st, 10th, 100th ...).",
+            idx.size, num_points, _RESAMPLED_CLOUDS,
         )
         rng = np.random.default_rng(seed)
         extra = rng.integers(0, idx.size, size=num_points - idx.size)
