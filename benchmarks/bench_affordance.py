@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 import torch
-from bench_policy import affordtraj_policy, obs_step  # noqa: E402  (same folder)
+from bench_policy import affordtraj_policy, obs_step
 
 from lerobot_affordtraj.affordance.image_encoders import ColorShapeEncoder
 from lerobot_affordtraj.affordance.memory import AffordanceMemory
@@ -40,7 +40,9 @@ def textured(seed: int, angle: float = 0.0):
 
     rng = np.random.default_rng(seed)
     img = np.full((240, 320, 3), 90, np.uint8)
-    tex = cv2.resize(rng.integers(0, 256, (12, 12, 3), dtype=np.uint8), (96, 96), interpolation=cv2.INTER_NEAREST)
+    tex = cv2.resize(
+        rng.integers(0, 256, (12, 12, 3), dtype=np.uint8), (96, 96), interpolation=cv2.INTER_NEAREST
+    )
     base = np.zeros_like(img)
     base[72:168, 112:208] = tex
     m = np.zeros((240, 320), np.uint8)
@@ -63,8 +65,15 @@ def main():
     for i in range(60):
         img, mask = textured(i)
         crop, cmask, _ = crop_object(img, mask)
-        memory.add(f"task{i % 3}", [0, 0, 0], enc.encode(crop[None], cmask[None])[0], [0, 0, 0, 1, 0, 0, 0], crop,
-                   [64, 64], enc.name)
+        memory.add(
+            f"task{i % 3}",
+            [0, 0, 0],
+            enc.encode(crop[None], cmask[None])[0],
+            [0, 0, 0, 1, 0, 0, 0],
+            crop,
+            [64, 64],
+            enc.name,
+        )
     tgt_img, tgt_mask = textured(7, angle=20)
     depth = np.full((240, 320), 0.6, np.float32)
     k = np.array([[300.0, 0, 160], [0, 300.0, 120], [0, 0, 1]])
@@ -84,31 +93,51 @@ def main():
     anchor_step_timings(args.repeats)
 
     print("\n== once per episode ==")
-    print(f"retrieval (crop + colour/shape embedding + NN in 60 entries): {median_ms(retrieval, args.repeats):7.2f} ms")
-    print(f"retrieval + SIFT/RANSAC transfer + back-projection:          {median_ms(transfer, args.repeats):7.2f} ms")
+    print(
+        f"retrieval (crop + colour/shape embedding + NN in 60 entries): {median_ms(retrieval, args.repeats):7.2f} ms"
+    )
+    print(
+        f"retrieval + SIFT/RANSAC transfer + back-projection:          {median_ms(transfer, args.repeats):7.2f} ms"
+    )
 
-    variants = [("small", {}), ("small", {"pose_denoiser": "unet", "pose_num_inference_steps": 50}), ("paper", {})]
+    variants = [
+        ("small", {}),
+        ("small", {"pose_denoiser": "unet", "pose_num_inference_steps": 50}),
+        ("paper", {}),
+    ]
     for preset, overrides in variants:
         policy = affordtraj_policy(preset, "full", **overrides).eval()
         model = policy.model
         obs = obs_step("affordtraj", "cpu")
         hist = {k: v[:, None].repeat(1, 2, *([1] * (v.ndim - 1))) for k, v in obs.items()}
         future = model.future_poses(hist)
-        c_obj = pose_apply(pose_inverse(hist["observation.object_pose"][:, -1]), hist["observation.contact_point"][:, -1])
+        c_obj = pose_apply(
+            pose_inverse(hist["observation.object_pose"][:, -1]), hist["observation.contact_point"][:, -1]
+        )
         with torch.no_grad():
-            pose_ms = median_ms(lambda: model.predict_future_poses(hist), args.repeats)
-            prop_ms = median_ms(lambda: propagate(future, c_obj), args.repeats)
-            act_ms = median_ms(lambda: model.conditional_sample(model.encode_observations(hist)), args.repeats)
+            pose_ms = median_ms(lambda model=model, hist=hist: model.predict_future_poses(hist), args.repeats)
+            prop_ms = median_ms(lambda future=future, c_obj=c_obj: propagate(future, c_obj), args.repeats)
+            act_ms = median_ms(
+                lambda model=model, hist=hist: model.conditional_sample(model.encode_observations(hist)),
+                args.repeats,
+            )
         print(f"\n== per 8-action chunk, preset {preset} {overrides or ''} (batch 1) ==")
-        print(f"pose DDIM ({policy.config.pose_denoiser}, {model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms")
+        print(
+            f"pose DDIM ({policy.config.pose_denoiser}, {model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms"
+        )
         print(f"propagation:                {prop_ms:8.3f} ms")
         print(f"action DDIM (10 steps, incl. encoders and the pose DDIM inside encode): {act_ms:8.2f} ms")
-        print(f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms (the action timing already contains the pose DDIM)")
+        print(
+            f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms (the action timing already contains the pose DDIM)"
+        )
         if preset == "small" and not overrides:
             threads = torch.get_num_threads()
             torch.set_num_threads(1)
             with torch.no_grad():
-                one = median_ms(lambda: model.conditional_sample(model.encode_observations(hist)), args.repeats)
+                one = median_ms(
+                    lambda model=model, hist=hist: model.conditional_sample(model.encode_observations(hist)),
+                    args.repeats,
+                )
             torch.set_num_threads(threads)
             print(f"per-chunk path with 1 torch thread (vs {threads}): {one:8.2f} ms")
 
@@ -117,8 +146,8 @@ def anchor_step_timings(repeats: int) -> None:
     from lerobot.lerobot_types import TransitionKey
 
     from lerobot_affordtraj.affordance.anchor import memory_entry_from_view, rgbd_view
-    from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
     from lerobot_affordtraj.constants import OBS_EPISODE_STEP
+    from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep
     from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
 
     def observation(seed: int, t: int) -> dict:
@@ -145,9 +174,13 @@ def anchor_step_timings(repeats: int) -> None:
     def call(obs):
         return step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: complementary})
 
-    print(f"episode start (crop, embed, retrieve, SIFT transfer, back-project): {median_ms(lambda: call(start), repeats):7.2f} ms")
+    print(
+        f"episode start (crop, embed, retrieve, SIFT transfer, back-project): {median_ms(lambda: call(start), repeats):7.2f} ms"
+    )
     call(start)
-    print(f"later frames (carry c~ with the tracked pose):                    {median_ms(lambda: call(later), repeats):7.3f} ms")
+    print(
+        f"later frames (carry c~ with the tracked pose):                    {median_ms(lambda: call(later), repeats):7.3f} ms"
+    )
 
 
 if __name__ == "__main__":

@@ -36,7 +36,9 @@ from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 N_POINTS, STATE_DIM, ACTION_DIM, H, ENV_DIM = 512, 16, 4, 4, 64
 
 
-def affordtraj_policy(preset: str, conditioning: str = "full", device: str = "cpu", **overrides) -> AffordTrajPolicy:
+def affordtraj_policy(
+    preset: str, conditioning: str = "full", device: str = "cpu", **overrides
+) -> AffordTrajPolicy:
     cfg = AffordTrajConfig(preset=preset, conditioning=conditioning, device=device, **overrides)
     cfg.input_features = {
         OBS_POINTCLOUD: PolicyFeature(FeatureType.STATE, (N_POINTS, 6)),
@@ -156,7 +158,9 @@ def main():
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--batch-size", type=int, default=64)
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--skip-paper-timing", action="store_true", help="only count the paper preset's parameters")
+    parser.add_argument(
+        "--skip-paper-timing", action="store_true", help="only count the paper preset's parameters"
+    )
     args = parser.parse_args()
     dev = args.device
     torch.manual_seed(0)
@@ -167,13 +171,19 @@ def main():
         for cond in ("dp3", "full"):
             p = affordtraj_policy(preset, cond, "cpu")
             unet = count(p.model.unet)
-            print(f"affordtraj preset={preset:5s} conditioning={cond:4s}: {count(p) / 1e6:8.2f} M "
-                  f"(U-Net {unet / 1e6:.2f} M, encoders {(count(p) - unet) / 1e6:.3f} M)")
+            print(
+                f"affordtraj preset={preset:5s} conditioning={cond:4s}: {count(p) / 1e6:8.2f} M "
+                f"(U-Net {unet / 1e6:.2f} M, encoders {(count(p) - unet) / 1e6:.3f} M)"
+            )
             del p
     for name, dims, emb in (("small", (64, 128, 256), 64), ("paper", (512, 1024, 2048), 128)):
-        print(f"lerobot diffusion, U-Net {name} {dims}: {count(diffusion_policy(dims, emb, 'cpu')) / 1e6:8.2f} M")
+        print(
+            f"lerobot diffusion, U-Net {name} {dims}: {count(diffusion_policy(dims, emb, 'cpu')) / 1e6:8.2f} M"
+        )
 
-    print(f"\n== small preset: train step at batch {args.batch_size}, chunk latency (medians of {args.repeats}) ==")
+    print(
+        f"\n== small preset: train step at batch {args.batch_size}, chunk latency (medians of {args.repeats}) =="
+    )
     ours = affordtraj_policy("small", "full", dev)
     theirs = diffusion_policy((64, 128, 256), 64, dev)
     train = interleaved(
@@ -186,27 +196,39 @@ def main():
     # The paper's pose sampler (its U-Net, 50 DDIM steps; the default before the MLP denoiser) beside ours.
     paper_pose = affordtraj_policy("small", "full", dev, pose_denoiser="unet", pose_num_inference_steps=50)
     chunk = interleaved(
-        {"affordtraj": time_chunk(ours, "affordtraj", dev), "diffusion": time_chunk(theirs, "diffusion", dev),
-         "affordtraj, pose U-Net x 50 DDIM": time_chunk(paper_pose, "affordtraj", dev)},
+        {
+            "affordtraj": time_chunk(ours, "affordtraj", dev),
+            "diffusion": time_chunk(theirs, "diffusion", dev),
+            "affordtraj, pose U-Net x 50 DDIM": time_chunk(paper_pose, "affordtraj", dev),
+        },
         max(args.repeats, 10),
     )
     pose_cfg = ours.config
-    print(f"affordtraj pose sampler: {pose_cfg.pose_denoiser}, {pose_cfg.pose_num_inference_steps} DDIM steps")
+    print(
+        f"affordtraj pose sampler: {pose_cfg.pose_denoiser}, {pose_cfg.pose_num_inference_steps} DDIM steps"
+    )
     for name in ("affordtraj", "diffusion"):
-        print(f"{name:10s}: train step {train[name] * 1e3:8.1f} ms   select_action per 8-action chunk "
-              f"(10 action DDIM steps) {chunk[name] * 1e3:7.1f} ms")
+        print(
+            f"{name:10s}: train step {train[name] * 1e3:8.1f} ms   select_action per 8-action chunk "
+            f"(10 action DDIM steps) {chunk[name] * 1e3:7.1f} ms"
+        )
     name = "affordtraj, pose U-Net x 50 DDIM"
     print(f"{name}: select_action per 8-action chunk {chunk[name] * 1e3:7.1f} ms")
-    print(f"ratio affordtraj/diffusion: train step {train['affordtraj'] / train['diffusion']:.2f}x, "
-          f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x (pose U-Net x 50: "
-          f"{chunk[name] / chunk['diffusion']:.2f}x)")
+    print(
+        f"ratio affordtraj/diffusion: train step {train['affordtraj'] / train['diffusion']:.2f}x, "
+        f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x (pose U-Net x 50: "
+        f"{chunk[name] / chunk['diffusion']:.2f}x)"
+    )
 
     if not args.skip_paper_timing:
         print("\n== paper preset: chunk latency (batch 1) ==")
         ours_p = affordtraj_policy("paper", "full", dev)
         theirs_p = diffusion_policy((512, 1024, 2048), 128, dev)
         chunk_p = interleaved(
-            {"affordtraj": time_chunk(ours_p, "affordtraj", dev), "diffusion": time_chunk(theirs_p, "diffusion", dev)},
+            {
+                "affordtraj": time_chunk(ours_p, "affordtraj", dev),
+                "diffusion": time_chunk(theirs_p, "diffusion", dev),
+            },
             3,
         )
         for name, v in chunk_p.items():

@@ -21,7 +21,7 @@ from lerobot_affordtraj.constants import OBS_STATE
 from lerobot_affordtraj.geometry.se3 import pose_compose, pose_in_frame
 from lerobot_affordtraj.nn.pose_trajectory import RESIDUAL_DIM, PoseTrajectoryDiffusion
 from lerobot_affordtraj.pose_eval import episode_errors, perturb_history, read_episodes, summarize
-from lerobot_affordtraj.processor_affordtraj import AffordTrajGeometryNormalizerStep
+from lerobot_affordtraj.processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
 
 H = 4
 
@@ -33,8 +33,17 @@ def frames(episodes):
         n = len(e.object_pose)
         idx = np.stack([np.maximum(np.arange(n) - 1, 0), np.arange(n)], 1)
         fut = np.arange(n)[:, None] + np.arange(1, H + 1)[None]
-        for lst, arr in zip(out, (e.object_pose[idx], e.target_pose[idx], e.state[idx],
-                                  e.object_pose[np.minimum(fut, n - 1)], fut < n), strict=True):
+        for lst, arr in zip(
+            out,
+            (
+                e.object_pose[idx],
+                e.target_pose[idx],
+                e.state[idx],
+                e.object_pose[np.minimum(fut, n - 1)],
+                fut < n,
+            ),
+            strict=True,
+        ):
             lst.append(arr)
     return [torch.as_tensor(np.concatenate(a)) for a in out]
 
@@ -77,21 +86,28 @@ def main():
     hist, tgt, st, fut, valid = frames(read_episodes(train))
     hist, tgt, st, fut = hist.float(), tgt.float(), st.float(), fut.float()
     model = PoseTrajectoryDiffusion(
-        denoiser=args.denoiser, num_inference_steps=args.ddim, extra_cond_dim=(2 * st.shape[-1] + 7) * args.state,
-        history_noise_mm=args.noise_mm, history_noise_deg=args.noise_deg, history_noise_prob=args.noise_prob,
-        rotation_reference=args.rotation_ref)
+        denoiser=args.denoiser,
+        num_inference_steps=args.ddim,
+        extra_cond_dim=(2 * st.shape[-1] + 7) * args.state,
+        history_noise_mm=args.noise_mm,
+        history_noise_deg=args.noise_deg,
+        history_noise_prob=args.noise_prob,
+        rotation_reference=args.rotation_ref,
+    )
     model.metres_per_unit.fill_(float(scale))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-6)
     sched = torch.optim.lr_scheduler.LambdaLR(
-        opt, lambda i: min(1.0, (i + 1) / 200) * 0.5 * (1 + np.cos(np.pi * i / args.steps)))
+        opt, lambda i: min(1.0, (i + 1) / 200) * 0.5 * (1 + np.cos(np.pi * i / args.steps))
+    )
     print(f"{len(hist)} training frames, {sum(p.numel() for p in model.parameters()) / 1e6:.2f} M parameters")
     t0 = time.time()
     model.train()
     for i in range(args.steps):
         b = torch.randint(0, len(hist), (args.batch,))
         frame, history, extra = inputs(hist[b], tgt[b], st[b])
-        loss = model.compute_loss(history, pose_in_frame(frame[:, None], norm_pose(fut[b])), valid[b], extra,
-                                  repeats=args.repeats)
+        loss = model.compute_loss(
+            history, pose_in_frame(frame[:, None], norm_pose(fut[b])), valid[b], extra, repeats=args.repeats
+        )
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -104,27 +120,37 @@ def main():
     def predict(h, tg, s):
         frame, history, extra = inputs(h.float(), tg.float(), s.float())
         shape = (h.shape[0], H, RESIDUAL_DIM)
-        noise = torch.zeros(shape) if args.initial_noise == "zero" else \
-            torch.randn(shape, generator=torch.Generator().manual_seed(0))
-        out = pose_compose(frame[:, None], model.sample(history, noise=noise, extra_cond=extra,
-                                                        noisy_history=tracked[0]))
+        noise = (
+            torch.zeros(shape)
+            if args.initial_noise == "zero"
+            else torch.randn(shape, generator=torch.Generator().manual_seed(0))
+        )
+        out = pose_compose(
+            frame[:, None], model.sample(history, noise=noise, extra_cond=extra, noisy_history=tracked[0])
+        )
         return torch.cat([geometry.unnormalize_points(out[..., :3]), out[..., 3:]], -1).double()
 
     heldout = read_episodes(LeRobotDataset("local/heldout", root=args.heldout))
     for mm, deg in ((0.0, 0.0), (2.0, 1.0)):
         tracked[0] = mm > 0
         gen = torch.Generator().manual_seed(0)
-        errors = [episode_errors(e, H, predict, perturb_history(e.object_pose, mm, deg, gen) if mm else None)
-                  for e in heldout]
+        errors = [
+            episode_errors(e, H, predict, perturb_history(e.object_pose, mm, deg, gen) if mm else None)
+            for e in heldout
+        ]
         s = summarize(errors, H, n_boot=500)["moving"]
-        print(f"\nhistory noise {mm:g} mm / {deg:g} deg, moving frames ({s['frames']}): model / hold / CV, "
-              "and the paired 95 % interval of model - CV and model - hold")
+        print(
+            f"\nhistory noise {mm:g} mm / {deg:g} deg, moving frames ({s['frames']}): model / hold / CV, "
+            "and the paired 95 % interval of model - CV and model - hold"
+        )
         for metric in ("translation_mm", "rotation_deg"):
             for k, c in s[metric].items():
-                print(f"  {metric:14s} {k}: {c['model']['mean']:6.2f} / {c['hold']['mean']:6.2f} / "
-                      f"{c['constant_velocity']['mean']:6.2f}   model-CV [{c['model-constant_velocity']['lo']:6.2f}, "
-                      f"{c['model-constant_velocity']['hi']:6.2f}]  model-hold [{c['model-hold']['lo']:6.2f}, "
-                      f"{c['model-hold']['hi']:6.2f}]")
+                print(
+                    f"  {metric:14s} {k}: {c['model']['mean']:6.2f} / {c['hold']['mean']:6.2f} / "
+                    f"{c['constant_velocity']['mean']:6.2f}   model-CV [{c['model-constant_velocity']['lo']:6.2f}, "
+                    f"{c['model-constant_velocity']['hi']:6.2f}]  model-hold [{c['model-hold']['lo']:6.2f}, "
+                    f"{c['model-hold']['hi']:6.2f}]"
+                )
 
 
 if __name__ == "__main__":

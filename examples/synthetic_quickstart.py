@@ -91,8 +91,10 @@ def main():
         ckpt = train(train_ds, cond, args.steps, run_dir / f"train_{cond}")
         results[cond] = held_out_error(ckpt, test_ds)
         print(f"[{cond}] checkpoint: {ckpt}")
-    print(f"\n== held-out first-action error, {test_ds.meta.total_frames} frames of 5 unseen episodes "
-          f"({args.steps} training steps, small preset) ==")
+    print(
+        f"\n== held-out first-action error, {test_ds.meta.total_frames} frames of 5 unseen episodes "
+        f"({args.steps} training steps, small preset) =="
+    )
     for cond, (mean, half) in results.items():
         print(f"conditioning={cond:8s} action error {mean * 1000:6.2f} mm +/- {half * 1000:.2f} (95% CI)")
     print(f"wall time {time.time() - t0:.0f} s; outputs in {run_dir}")

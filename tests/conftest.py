@@ -18,8 +18,9 @@ def synthetic_dataset(tmp_path_factory):
 def camera_dataset(tmp_path_factory):
     """A 3-episode synthetic dataset with the top RGB-D camera (images, depth, segmentation, K, extrinsics)."""
     root = tmp_path_factory.mktemp("data") / "synthetic_rgbd"
-    return make_synthetic_dataset(root, repo_id="local/affordtraj_rgbd", num_episodes=3, episode_length=24,
-                                  num_points=64, camera=True)
+    return make_synthetic_dataset(
+        root, repo_id="local/affordtraj_rgbd", num_episodes=3, episode_length=24, num_points=64, camera=True
+    )
 
 
 @pytest.fixture(scope="session")
@@ -31,8 +32,13 @@ def memory_file(camera_dataset, tmp_path_factory):
     out = tmp / "memory.safetensors"
     proc = run_cli(
         "affordtraj-build-memory",
-        [f"--dataset.repo_id={camera_dataset.repo_id}", f"--dataset.root={camera_dataset.root}", "--camera=top",
-         f"--target_segmentation_ids=[{SEG_BOX}]", f"--output={out}"],
+        [
+            f"--dataset.repo_id={camera_dataset.repo_id}",
+            f"--dataset.root={camera_dataset.root}",
+            "--camera=top",
+            f"--target_segmentation_ids=[{SEG_BOX}]",
+            f"--output={out}",
+        ],
         tmp,
     )
     assert "3 entries" in proc.stdout

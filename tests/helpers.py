@@ -13,10 +13,10 @@ from lerobot.lerobot_types import TransitionKey
 from lerobot.policies.factory import make_policy, make_pre_post_processors
 from safetensors.torch import load_file
 
-from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
 from lerobot_affordtraj.affordance.memory import load_memory
 from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
 from lerobot_affordtraj.constants import OBS_EPISODE_STEP
+from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep
 from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
 
 REPO_ID = "local/affordtraj_synthetic"
@@ -36,10 +36,11 @@ def offline_env(tmp_root: Path) -> dict:
     return env
 
 
-def run_cli(name: str, args: list[str], tmp_root: Path, timeout: float = 600,
-            extra_env: dict | None = None) -> subprocess.CompletedProcess:
+def run_cli(
+    name: str, args: list[str], tmp_root: Path, timeout: float = 600, extra_env: dict | None = None
+) -> subprocess.CompletedProcess:
     """Run an installed console script (e.g. `lerobot-train`) of this venv; fail with its output."""
-    proc = subprocess.run(
+    proc = subprocess.run(  # noqa: PLW1510  (the exit status is checked below, with the output)
         [str(BIN / name), *args],
         env={**offline_env(tmp_root), **(extra_env or {})},
         capture_output=True,
@@ -47,25 +48,27 @@ def run_cli(name: str, args: list[str], tmp_root: Path, timeout: float = 600,
         timeout=timeout,
     )
     if proc.returncode != 0:
-        pytest.fail(f"{name} {' '.join(args)} exited {proc.returncode}\n--- stdout\n{proc.stdout[-6000:]}\n"
-                    f"--- stderr\n{proc.stderr[-6000:]}")
+        pytest.fail(
+            f"{name} {' '.join(args)} exited {proc.returncode}\n--- stdout\n{proc.stdout[-6000:]}\n"
+            f"--- stderr\n{proc.stderr[-6000:]}"
+        )
     return proc
 
 
 #: A very small network for fast unit tests (the presets are tested separately).
-TINY = dict(
-    preset="small",
-    down_dims=(16, 32),
-    diffusion_step_embed_dim=16,
-    pointcloud_encoder_dims=(16, 32),
-    pointcloud_feature_dim=16,
-    state_mlp_dims=(16, 16),
-    static_affordance_hidden_dim=32,
-    static_affordance_feature_dim=16,
-    trajectory_d_model=16,
-    trajectory_ff_dim=32,
-    device="cpu",
-)
+TINY = {
+    "preset": "small",
+    "down_dims": (16, 32),
+    "diffusion_step_embed_dim": 16,
+    "pointcloud_encoder_dims": (16, 32),
+    "pointcloud_feature_dim": 16,
+    "state_mlp_dims": (16, 16),
+    "static_affordance_hidden_dim": 32,
+    "static_affordance_feature_dim": 16,
+    "trajectory_d_model": 16,
+    "trajectory_ff_dim": 32,
+    "device": "cpu",
+}
 
 
 def make_tiny_policy(dataset, **overrides):

@@ -53,7 +53,7 @@ def test_memory_and_pose_model_are_in_the_checkpoint_safetensors(checkpoint):
         assert {"memory.embedding", "memory.contact", "memory.crop"} <= set(f.keys())
         assert f.get_tensor("memory.embedding").shape[0] == 3
     with safe_open(str(checkpoint / "model.safetensors"), framework="pt") as f:
-        assert any(k.startswith("model.pose_model.") for k in f.keys())
+        assert any(k.startswith("model.pose_model.") for k in f.keys())  # noqa: SIM118  (safe_open is not iterable)
 
 
 FRESH_PROCESS = r"""
@@ -87,26 +87,42 @@ print(f"RESULT method={anchor.method} error_mm={np.linalg.norm(c.numpy() - scene
 
 def test_checkpoint_alone_runs_retrieval_and_propagation_in_a_fresh_process(checkpoint, tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-c", FRESH_PROCESS, str(checkpoint)], env=offline_env(tmp_path),
-        capture_output=True, text=True, timeout=300, cwd=tmp_path,
+        [sys.executable, "-c", FRESH_PROCESS, str(checkpoint)],
+        env=offline_env(tmp_path),
+        check=False,  # the exit status is asserted with the output
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr[-4000:]
-    result = re.search(r"RESULT method=(\w+) error_mm=([\d.]+) tau_shape=\(1, 4, 3\) tau_finite=True", proc.stdout)
+    result = re.search(
+        r"RESULT method=(\w+) error_mm=([\d.]+) tau_shape=\(1, 4, 3\) tau_finite=True", proc.stdout
+    )
     assert result, proc.stdout[-2000:]
     print(proc.stdout.strip().splitlines()[-1])
     assert result.group(1) == "transfer" and float(result.group(2)) < 5.0
 
 
-ANCHOR_LOG = re.compile(r"affordtraj anchor: episode start env=0 .*method=(\w+) contact=\[([^\]]+)\] first_pose=\[([^\]]+)\]")
+ANCHOR_LOG = re.compile(
+    r"affordtraj anchor: episode start env=0 .*method=(\w+) contact=\[([^\]]+)\] first_pose=\[([^\]]+)\]"
+)
 
 
 def test_two_consecutive_lerobot_eval_episodes_carry_no_state(checkpoint, tmp_path):
     """lerobot-eval never resets processors: each episode must still get its own anchor and target frame."""
     proc = run_cli(
         "lerobot-eval",
-        [f"--policy.path={checkpoint}", "--env.type=affordtraj_synthetic", "--eval.n_episodes=2",
-         "--eval.batch_size=1", f"--seed={EVAL_SEED}", f"--output_dir={tmp_path / 'eval'}"],
-        tmp_path, extra_env={"AFFORDTRAJ_LOG_LEVEL": "DEBUG"},  # each episode's anchor is logged at DEBUG
+        [
+            f"--policy.path={checkpoint}",
+            "--env.type=affordtraj_synthetic",
+            "--eval.n_episodes=2",
+            "--eval.batch_size=1",
+            f"--seed={EVAL_SEED}",
+            f"--output_dir={tmp_path / 'eval'}",
+        ],
+        tmp_path,
+        extra_env={"AFFORDTRAJ_LOG_LEVEL": "DEBUG"},  # each episode's anchor is logged at DEBUG
     )
     starts = ANCHOR_LOG.findall(proc.stdout + proc.stderr)
     assert len(starts) == 2, (proc.stdout + proc.stderr)[-3000:]
@@ -114,7 +130,9 @@ def test_two_consecutive_lerobot_eval_episodes_carry_no_state(checkpoint, tmp_pa
         scene = SyntheticScene.sample(np.random.default_rng(EVAL_SEED + episode))
         contact = np.array([float(v) for v in contact.split(",")])
         first_pose = np.array([float(v) for v in first_pose.split(",")])
-        print(f"episode {episode}: anchor via {method}, error {np.linalg.norm(contact - scene.contact(0)) * 1000:.2f} mm")
+        print(
+            f"episode {episode}: anchor via {method}, error {np.linalg.norm(contact - scene.contact(0)) * 1000:.2f} mm"
+        )
         assert np.linalg.norm(contact - scene.contact(0)) < 0.005
         np.testing.assert_allclose(first_pose, scene.pose(0), atol=2e-4)
     assert "'n_episodes': 2" in proc.stdout + proc.stderr
@@ -125,8 +143,14 @@ def test_show_draws_a_dataset_frame_and_an_eval_episode(checkpoint, camera_datas
     png = tmp_path / "frame.png"
     run_cli(
         "affordtraj-show",
-        [f"--dataset.repo_id={camera_dataset.repo_id}", f"--dataset.root={camera_dataset.root}", "--episode=1",
-         "--frame=3", f"--policy.path={checkpoint}", f"--output={png}"],
+        [
+            f"--dataset.repo_id={camera_dataset.repo_id}",
+            f"--dataset.root={camera_dataset.root}",
+            "--episode=1",
+            "--frame=3",
+            f"--policy.path={checkpoint}",
+            f"--output={png}",
+        ],
         tmp_path,
     )
     image = cv2.imread(str(png))
@@ -134,7 +158,12 @@ def test_show_draws_a_dataset_frame_and_an_eval_episode(checkpoint, camera_datas
     mp4 = tmp_path / "episode.mp4"
     proc = run_cli(
         "affordtraj-show",
-        ["--env.type=affordtraj_synthetic", f"--seed={EVAL_SEED}", f"--policy.path={checkpoint}", f"--output={mp4}"],
+        [
+            "--env.type=affordtraj_synthetic",
+            f"--seed={EVAL_SEED}",
+            f"--policy.path={checkpoint}",
+            f"--output={mp4}",
+        ],
         tmp_path,
     )
     assert mp4.stat().st_size > 1000 and "episode seed 10000" in proc.stdout

@@ -36,8 +36,14 @@ def test_memory_holds_each_demos_motion_relative_to_its_first_pose(memory_file, 
 
 
 def replay_step(memory_file):
-    return make_step(memory_file, mode="privileged", produce_target_pose=False, produce_initial_pose=True,
-                     produce_replay=True, replay_horizon=4)
+    return make_step(
+        memory_file,
+        mode="privileged",
+        produce_target_pose=False,
+        produce_initial_pose=True,
+        produce_replay=True,
+        replay_horizon=4,
+    )
 
 
 def test_replay_is_the_retrieved_demo_transferred_once_and_held_fixed(memory_file):
@@ -93,18 +99,38 @@ def test_the_model_holds_the_contact_at_its_first_frame_position(synthetic_datas
 @pytest.mark.slow
 def test_afforddp_trains_and_evaluates_through_the_real_clis(synthetic_dataset, memory_file, tmp_path):
     out = tmp_path / "train"
-    run_cli("lerobot-train", [
-        "--policy.type=affordtraj", "--policy.preset=small", "--policy.conditioning=afforddp",
-        f"--dataset.repo_id={REPO_ID}", f"--dataset.root={synthetic_dataset.root}",
-        f"--policy.affordance_memory_path={memory_file}", "--policy.anchor_camera=top",
-        f"--policy.anchor_target_segmentation_ids=[{SEG_BOX}]", "--policy.anchor_mode=privileged",
-        "--steps=10", "--batch_size=4", "--num_workers=0", f"--output_dir={out}",
-    ], tmp_path)
+    run_cli(
+        "lerobot-train",
+        [
+            "--policy.type=affordtraj",
+            "--policy.preset=small",
+            "--policy.conditioning=afforddp",
+            f"--dataset.repo_id={REPO_ID}",
+            f"--dataset.root={synthetic_dataset.root}",
+            f"--policy.affordance_memory_path={memory_file}",
+            "--policy.anchor_camera=top",
+            f"--policy.anchor_target_segmentation_ids=[{SEG_BOX}]",
+            "--policy.anchor_mode=privileged",
+            "--steps=10",
+            "--batch_size=4",
+            "--num_workers=0",
+            f"--output_dir={out}",
+        ],
+        tmp_path,
+    )
     ckpt = out / "checkpoints" / "000010" / "pretrained_model"
     assert json.loads((ckpt / "config.json").read_text())["conditioning"] == "afforddp"
-    run_cli("lerobot-eval", [
-        f"--policy.path={ckpt}", "--env.type=affordtraj_synthetic", "--eval.n_episodes=1", "--eval.batch_size=1",
-        "--seed=10000", f"--output_dir={tmp_path / 'eval'}",
-    ], tmp_path)
+    run_cli(
+        "lerobot-eval",
+        [
+            f"--policy.path={ckpt}",
+            "--env.type=affordtraj_synthetic",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            "--seed=10000",
+            f"--output_dir={tmp_path / 'eval'}",
+        ],
+        tmp_path,
+    )
     info = json.loads((tmp_path / "eval" / "eval_info.json").read_text())
     assert len(info["per_task"][0]["metrics"]["successes"]) == 1

@@ -8,9 +8,9 @@ import pytest
 import torch
 from lerobot.lerobot_types import TransitionKey
 
-from lerobot_affordtraj.affordance.anchor_step import AffordTrajAnchorStep
 from lerobot_affordtraj.affordance.memory import load_memory, save_memory
 from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
+from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep
 from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK
 
 from .helpers import make_step, run_step, scene_observation
@@ -33,9 +33,18 @@ def test_build_memory_refuses_to_overwrite(camera_dataset, memory_file, tmp_path
     from .helpers import BIN, offline_env
 
     proc = subprocess.run(
-        [str(BIN / "affordtraj-build-memory"), f"--dataset.repo_id={camera_dataset.repo_id}",
-         f"--dataset.root={camera_dataset.root}", f"--output={memory_file}", f"--target_segmentation_ids=[{SEG_BOX}]"],
-        env=offline_env(tmp_path), capture_output=True, text=True, timeout=300,
+        [
+            str(BIN / "affordtraj-build-memory"),
+            f"--dataset.repo_id={camera_dataset.repo_id}",
+            f"--dataset.root={camera_dataset.root}",
+            f"--output={memory_file}",
+            f"--target_segmentation_ids=[{SEG_BOX}]",
+        ],
+        env=offline_env(tmp_path),
+        check=False,  # the exit status is asserted with the output
+        capture_output=True,
+        text=True,
+        timeout=300,
     )
     assert proc.returncode != 0 and "--overwrite=true" in proc.stderr
 
@@ -50,7 +59,9 @@ def test_perception_anchor_transfers_the_contact_to_new_scenes(memory_file):
         assert step.anchors[0].method == "transfer"
         errors.append(float(np.linalg.norm(out[OBS_CONTACT_POINT][0].numpy() - scene.contact(0))))
         torch.testing.assert_close(out[OBS_TARGET_POSE][0], obs[OBS_OBJECT_POSE][0])
-    print(f"perception anchor error over 6 scenes: mean {np.mean(errors) * 1000:.2f} mm, max {np.max(errors) * 1000:.2f} mm")
+    print(
+        f"perception anchor error over 6 scenes: mean {np.mean(errors) * 1000:.2f} mm, max {np.max(errors) * 1000:.2f} mm"
+    )
     assert max(errors) < 0.005  # 5 mm on a 10 cm box seen at 0.6 m (about 2.5 px)
 
 
@@ -134,7 +145,9 @@ def test_empty_mask_unknown_task_and_missing_keys(memory_file):
     with pytest.raises(ValueError, match="Task 'pour water' has no entry.*known tasks"):
         run_step(step, obs, task="pour water")
     step.reset()
-    empty = dict(obs, **{"observation.top_segmentation": torch.zeros_like(obs["observation.top_segmentation"])})
+    empty = dict(
+        obs, **{"observation.top_segmentation": torch.zeros_like(obs["observation.top_segmentation"])}
+    )
     with pytest.raises(ValueError, match="empty object mask"):
         run_step(step, empty)
     step.reset()
@@ -201,10 +214,16 @@ def test_depth_in_the_wrong_unit_is_refused_not_transferred(memory_file, case):
     _, obs = scene_observation(3)
     depth_m = obs[keys.depth]
     if case == "millimetres as metres":
-        bad, match = {keys.depth: depth_m * 1000}, r"'observation.top_depth' has a median depth of \d{3}\.\d m: that is millimetres read as metres"
+        bad, match = (
+            {keys.depth: depth_m * 1000},
+            r"'observation.top_depth' has a median depth of \d{3}\.\d m: that is millimetres read as metres",
+        )
     else:
         obs = {k: v for k, v in obs.items() if k != keys.depth}
-        bad, match = {keys.image_depth: depth_m[:, None]}, r"'observation.images.top_depth' .* metres read as millimetres"
+        bad, match = (
+            {keys.image_depth: depth_m[:, None]},
+            r"'observation.images.top_depth' .* metres read as millimetres",
+        )
     for fallback in ("memory_contact", "error"):  # a unit error is refused whatever the transfer fallback
         step = make_step(memory_file, transfer_fallback=fallback)
         with pytest.raises(ValueError, match=match):
@@ -228,7 +247,9 @@ def test_transferred_contact_off_the_object_falls_back(memory_file, caplog, monk
         run_step(make_step(memory_file, transfer_fallback="error"), obs)
 
 
-@pytest.mark.parametrize("episodes, match", [([], "selection is empty"), ([0, 7], r"episodes \[7\] are out of range.*0\.\.2")])
+@pytest.mark.parametrize(
+    "episodes, match", [([], "selection is empty"), ([0, 7], r"episodes \[7\] are out of range.*0\.\.2")]
+)
 def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, match):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -248,7 +269,7 @@ def test_fallback_warnings_are_sparse_and_counted(memory_file, caplog):
     _, obs = scene_observation(5)
     holes = dict(obs, **{"observation.top_depth": torch.zeros_like(obs["observation.top_depth"])})
     step = make_step(memory_file)
-    with caplog.at_level(logging.DEBUG, logger="lerobot_affordtraj.affordance.anchor_step"):
+    with caplog.at_level(logging.DEBUG, logger="lerobot_affordtraj.processors.anchor_step"):
         for _ in range(12):
             step.reset()  # a new episode, as lerobot-rollout does between episodes
             run_step(step, holes)
@@ -268,7 +289,7 @@ def test_log_level_env_var_shows_debug_lines_and_rejects_typos(monkeypatch, caps
         monkeypatch.setenv("AFFORDTRAJ_LOG_LEVEL", "debug")
         configure_log_level_from_env()
         configure_log_level_from_env()  # idempotent: one handler
-        logging.getLogger("lerobot_affordtraj.affordance.anchor_step").debug("affordtraj anchor: probe")
+        logging.getLogger("lerobot_affordtraj.processors.anchor_step").debug("affordtraj anchor: probe")
         assert capsys.readouterr().err.count("affordtraj anchor: probe") == 1
         monkeypatch.setenv("AFFORDTRAJ_LOG_LEVEL", "LOUD")
         with pytest.raises(ValueError, match="AFFORDTRAJ_LOG_LEVEL='LOUD'"):

@@ -6,7 +6,8 @@ import math
 
 import pytest
 
-from lerobot_affordtraj.benchmark import load_records, mcnemar_exact, report, wilson_interval
+from lerobot_affordtraj.benchmark import load_records, report
+from lerobot_affordtraj.stats import mcnemar_exact, wilson_interval
 
 
 def test_exact_mcnemar_and_wilson():
@@ -24,18 +25,30 @@ def test_exact_mcnemar_and_wilson():
 
 def _record(task, method, seed, outcomes, commit="abc123"):
     k = sum(outcomes)
-    return {"task": task, "method": method, "train_seed": seed, "successes": k, "episodes": len(outcomes),
-            "success_rate": k / len(outcomes), "wilson95": list(wilson_interval(k, len(outcomes))),
-            "per_seed": {str(200000 + i): ok for i, ok in enumerate(outcomes)}, "git_commit": commit}
+    return {
+        "task": task,
+        "method": method,
+        "train_seed": seed,
+        "successes": k,
+        "episodes": len(outcomes),
+        "success_rate": k / len(outcomes),
+        "wilson95": list(wilson_interval(k, len(outcomes))),
+        "per_seed": {str(200000 + i): ok for i, ok in enumerate(outcomes)},
+        "git_commit": commit,
+    }
 
 
 def test_report_table_and_chart(tmp_path):
-    records = [_record("PushCube-v1", "dp3", 0, [True] * 5 + [False] * 5),
-               _record("PushCube-v1", "full", 0, [True] * 10),
-               _record("StackCube-v1", "dp3", 0, [False] * 10)]
+    records = [
+        _record("PushCube-v1", "dp3", 0, [True] * 5 + [False] * 5),
+        _record("PushCube-v1", "full", 0, [True] * 10),
+        _record("StackCube-v1", "dp3", 0, [False] * 10),
+    ]
     md, png = report(records, tmp_path)
     text = md.read_text()
-    assert "| DP3 (ours) | 10/10" not in text and "| DP3 (ours) | 0/10 = 0 [0, 28] | 5/10 = 50 [24, 76]" in text
+    assert (
+        "| DP3 (ours) | 10/10" not in text and "| DP3 (ours) | 0/10 = 0 [0, 28] | 5/10 = 50 [24, 76]" in text
+    )
     assert "| AffordTrajDP (ours) | — | 10/10 = 100 [72, 100] | 100.0 (1 tasks) |" in text
     assert "| AffordTrajDP (paper) | 92.0 ± 8.7 | 100.0 ± 0.0 | 96.0 (all 6 tasks: 70.0) |" in text
     assert "| PushCube-v1 | AffordTrajDP | 0 | 10 | 5 | 0 | 0.0625 |" in text  # paired McNemar vs DP3
@@ -62,12 +75,20 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
     stale = out / "cells" / "pushcube" / "full" / "seed0" / "train"
     stale.mkdir(parents=True)
     (stale / "half-written").write_text("x")
-    args = ["--tasks=PushCube-v1", "--methods=dp3,full", "--num_demos=2", "--steps=20", "--eval_episodes=2",
-            f"--output_dir={out}"]
+    args = [
+        "--tasks=PushCube-v1",
+        "--methods=dp3,full",
+        "--num_demos=2",
+        "--steps=20",
+        "--eval_episodes=2",
+        f"--output_dir={out}",
+    ]
     run_cli("affordtraj-benchmark", args, tmp_path, timeout=900)
     records = load_records(out / "results.jsonl")
-    assert [(r["task"], r["method"], r["train_seed"]) for r in records] == [("PushCube-v1", "dp3", 0),
-                                                                           ("PushCube-v1", "full", 0)]
+    assert [(r["task"], r["method"], r["train_seed"]) for r in records] == [
+        ("PushCube-v1", "dp3", 0),
+        ("PushCube-v1", "full", 0),
+    ]
     for r in records:
         assert r["episodes"] == 2 and r["steps"] == 20 and r["num_demos"] == 2 and r["demo_seeds"] == [0, 1]
         assert sorted(r["per_seed"]) == ["200000", "200001"] and len(r["wilson95"]) == 2

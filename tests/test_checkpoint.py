@@ -89,14 +89,18 @@ def test_push_uploads_every_file_inference_needs(synthetic_dataset, tmp_path, mo
     def fake_create_repo(self, repo_id, **kwargs):
         return SimpleNamespace(repo_id=repo_id)
 
-    def fake_upload_folder(self, *, repo_id, folder_path, allow_patterns=None, ignore_patterns=None, **kwargs):
+    def fake_upload_folder(
+        self, *, repo_id, folder_path, allow_patterns=None, ignore_patterns=None, **kwargs
+    ):
         allow = [allow_patterns] if isinstance(allow_patterns, str) else allow_patterns
         ignore = [ignore_patterns] if isinstance(ignore_patterns, str) else (ignore_patterns or [])
         files = []
         for path in Path(folder_path).rglob("*"):
             rel = path.relative_to(folder_path).as_posix()
-            if path.is_file() and (allow is None or any(fnmatch.fnmatch(rel, p) for p in allow)) and not any(
-                fnmatch.fnmatch(rel, p) for p in ignore
+            if (
+                path.is_file()
+                and (allow is None or any(fnmatch.fnmatch(rel, p) for p in allow))
+                and not any(fnmatch.fnmatch(rel, p) for p in ignore)
             ):
                 files.append(rel)
                 (mirror / rel).parent.mkdir(parents=True, exist_ok=True)
@@ -145,14 +149,25 @@ def test_model_card_with_results_and_metadata(synthetic_dataset):
     from lerobot_affordtraj.model_card import build_model_card
 
     policy, _, _ = make_tiny_policy(synthetic_dataset, conditioning="dp3")
-    results = [{"task": "PushCube-v1", "successes": 40, "episodes": 50, "wilson95": [0.6696, 0.8876],
-                "eval_seeds": [10000, 10049]}]
+    results = [
+        {
+            "task": "PushCube-v1",
+            "successes": 40,
+            "episodes": 50,
+            "wilson95": [0.6696, 0.8876],
+            "eval_seeds": [10000, 10049],
+        }
+    ]
     card = build_model_card(policy.config, "local/pushcube", results=results)
     text = str(card)
     assert "| PushCube-v1 | 40/50 = 80 % | 67.0–88.8 % | 10000–10049 |" in text
     assert "--env.type=maniskill --env.task=PushCube-v1" in text and "DP3 baseline" in text
     data = ModelCard(text).data
-    assert data.library_name == "lerobot" and data.license == "apache-2.0" and data.datasets == ["local/pushcube"]
+    assert (
+        data.library_name == "lerobot"
+        and data.license == "apache-2.0"
+        and data.datasets == ["local/pushcube"]
+    )
     assert {"affordtraj", "conditioning-dp3"} <= set(data.tags)
 
 
@@ -163,8 +178,13 @@ def test_quickstart_writes_the_card_into_its_checkpoint(synthetic_dataset, tmp_p
 
     policy, _, _ = make_tiny_policy(synthetic_dataset)
     policy.save_pretrained(tmp_path)
-    result = {"task": "PushCube-v1", "successes": 47, "episodes": 50, "wilson95": [0.838, 0.979],
-              "eval_seeds": [10000, 10049]}
+    result = {
+        "task": "PushCube-v1",
+        "successes": 47,
+        "episodes": 50,
+        "wilson95": [0.838, 0.979],
+        "eval_seeds": [10000, 10049],
+    }
     path = write_model_card(tmp_path, "local/pushcube", result)
     card = ModelCard.load(path)
     assert "47/50 = 94 %" in card.text and card.data.datasets == ["local/pushcube"]
@@ -201,14 +221,25 @@ def _damage(ckpt, case):
         (ckpt / "model.safetensors").unlink()
         return ckpt, "has no model.safetensors"
     if case == "missing local directory":
-        return ckpt.parent / "outputs" / "train" / "checkpoints" / "last" / "pretrained_model", "does not exist"
+        return (
+            ckpt.parent / "outputs" / "train" / "checkpoints" / "last" / "pretrained_model",
+            "does not exist",
+        )
     if case == "file instead of directory":
         return ckpt / "config.json", "is a file"
     raise AssertionError(case)
 
 
-DAMAGES = ["truncated weights", "empty processor state", "malformed config.json", "malformed processor json",
-           "another policy type", "missing weights", "missing local directory", "file instead of directory"]
+DAMAGES = [
+    "truncated weights",
+    "empty processor state",
+    "malformed config.json",
+    "malformed processor json",
+    "another policy type",
+    "missing weights",
+    "missing local directory",
+    "file instead of directory",
+]
 
 
 @pytest.mark.parametrize("case", DAMAGES)
@@ -236,7 +267,9 @@ def test_truncated_memory_file_is_reported_by_file(memory_file, tmp_path):
 
     broken = tmp_path / "memory.safetensors"
     broken.write_bytes(Path(memory_file).read_bytes()[:100])
-    with pytest.raises(ValueError, match=r"memory\.safetensors \(100 bytes\) is not a readable safetensors file"):
+    with pytest.raises(
+        ValueError, match=r"memory\.safetensors \(100 bytes\) is not a readable safetensors file"
+    ):
         load_memory(broken)
 
 
@@ -247,7 +280,9 @@ def test_pose_rotation_reference_is_stored_and_old_checkpoints_keep_velocity(syn
     policy, _, _ = make_tiny_policy(synthetic_dataset)
     assert policy.model.pose_model.rotation_reference == "hold" == policy.config.pose_rotation_reference
     policy.save_pretrained(tmp_path)
-    assert AffordTrajPolicy.from_pretrained(tmp_path, strict=True).model.pose_model.rotation_reference == "hold"
+    assert (
+        AffordTrajPolicy.from_pretrained(tmp_path, strict=True).model.pose_model.rotation_reference == "hold"
+    )
     tensors = load_file(str(tmp_path / "model.safetensors"))
     del tensors["model.pose_model.rotation_reference_code"]
     save_file(tensors, str(tmp_path / "model.safetensors"))

@@ -59,8 +59,13 @@ def test_every_field_has_help_text(script):
 
 
 def test_help_output_shows_description_and_default():
-    out = subprocess.run([sys.executable, "-m", "lerobot_affordtraj.cli.quickstart", "--help"],
-                         capture_output=True, text=True, timeout=120, check=False).stdout
+    out = subprocess.run(
+        [sys.executable, "-m", "lerobot_affordtraj.cli.quickstart", "--help"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    ).stdout
     flat = " ".join(out.split())
     assert "--steps int Training steps. (default: 2400)" in flat
     assert "--eval_seed int First evaluation seed" in flat

@@ -14,12 +14,21 @@ def test_defaults_are_the_papers_implementation_details():
     assert cfg.down_dims == (512, 1024, 2048) and cfg.diffusion_step_embed_dim == 128
     assert (cfg.kernel_size, cfg.n_groups, cfg.use_film_scale_modulation) == (5, 8, True)
     assert (cfg.num_train_timesteps, cfg.beta_schedule, cfg.beta_start, cfg.beta_end) == (
-        100, "squaredcos_cap_v2", 1e-4, 0.02)
+        100,
+        "squaredcos_cap_v2",
+        1e-4,
+        0.02,
+    )
     assert cfg.num_inference_steps == 10 and cfg.prediction_type == "epsilon"
     assert cfg.pointcloud_encoder_dims == (64, 128, 256) and cfg.pointcloud_feature_dim == 64
     assert cfg.static_affordance_hidden_dim == 256 and cfg.affordance_horizon == 4
-    assert (cfg.trajectory_num_layers, cfg.trajectory_num_heads, cfg.trajectory_d_model, cfg.trajectory_ff_dim,
-            cfg.trajectory_dropout) == (2, 2, 64, 256, 0.1)
+    assert (
+        cfg.trajectory_num_layers,
+        cfg.trajectory_num_heads,
+        cfg.trajectory_d_model,
+        cfg.trajectory_ff_dim,
+        cfg.trajectory_dropout,
+    ) == (2, 2, 64, 256, 0.1)
     assert cfg.push_to_hub is False and cfg.conditioning == "full"
     assert cfg.type == "affordtraj"
 
@@ -68,9 +77,16 @@ def test_cli_parses_preset_and_conditioning():
     import draccus
     from lerobot.configs.train import TrainPipelineConfig
 
-    train = draccus.parse(TrainPipelineConfig, args=[
-        "--dataset.repo_id=x/y", "--policy.type=affordtraj", "--policy.preset=small", "--policy.conditioning=dp3",
-        "--policy.device=cpu"])
+    train = draccus.parse(
+        TrainPipelineConfig,
+        args=[
+            "--dataset.repo_id=x/y",
+            "--policy.type=affordtraj",
+            "--policy.preset=small",
+            "--policy.conditioning=dp3",
+            "--policy.device=cpu",
+        ],
+    )
     cfg = train.policy
     assert isinstance(cfg, AffordTrajConfig) and cfg.down_dims == (64, 128, 256) and cfg.conditioning == "dp3"
 

@@ -26,7 +26,7 @@ def test_trivial_predictors_and_frame_sets():
     episode = EpisodePoses(0, poses, np.tile(poses[0], (n, 1)), np.zeros((n, 2)))
     # A "model" that knows the future exactly.
     future = np.minimum(np.arange(n)[:, None] + np.arange(1, h + 1)[None], n - 1)
-    exact = lambda hist, target, state: torch.as_tensor(poses[future])  # noqa: E731
+    exact = lambda hist, target, state: torch.as_tensor(poses[future])
     e = episode_errors(episode, h, exact, moving_mm=2.0)
     assert np.nanmax(e.translation_mm["model"]) < 1e-9
     assert e.moving.tolist() == [False] * 3 + [True] * 8 + [False]  # frames 3..10 see motion within 4 steps
@@ -38,23 +38,50 @@ def test_trivial_predictors_and_frame_sets():
     assert s["moving"]["translation_mm"]["k=1"]["model-hold"]["hi"] < 0
     hist = torch.as_tensor(poses[[4, 5]])[None]
     assert torch.equal(hold_last(hist, h)[0, :, 0], torch.zeros(4, dtype=torch.float64))
-    assert torch.allclose(constant_velocity(torch.as_tensor(poses[[8, 9]])[None], 2)[0, :, 0],
-                          torch.tensor([0.02, 0.025], dtype=torch.float64))
+    assert torch.allclose(
+        constant_velocity(torch.as_tensor(poses[[8, 9]])[None], 2)[0, :, 0],
+        torch.tensor([0.02, 0.025], dtype=torch.float64),
+    )
 
 
 @pytest.mark.slow
 def test_pose_model_trained_by_lerobot_train_beats_hold_last_on_late_motion(tmp_path):
-    data = make_synthetic_dataset(tmp_path / "late", repo_id="local/late", num_episodes=12, episode_length=LENGTH,
-                                  num_points=32, motion_onset=ONSET)
-    heldout = make_synthetic_dataset(tmp_path / "late_heldout", repo_id="local/late_heldout", num_episodes=4,
-                                     episode_length=LENGTH, num_points=32, motion_onset=ONSET, seed=1)
+    data = make_synthetic_dataset(
+        tmp_path / "late",
+        repo_id="local/late",
+        num_episodes=12,
+        episode_length=LENGTH,
+        num_points=32,
+        motion_onset=ONSET,
+    )
+    heldout = make_synthetic_dataset(
+        tmp_path / "late_heldout",
+        repo_id="local/late_heldout",
+        num_episodes=4,
+        episode_length=LENGTH,
+        num_points=32,
+        motion_onset=ONSET,
+        seed=1,
+    )
     out = tmp_path / "train"
     run_cli(
         "lerobot-train",
-        ["--policy.type=affordtraj", "--policy.preset=small", "--policy.down_dims=[32,64]",
-         "--policy.diffusion_step_embed_dim=32", f"--dataset.repo_id={data.repo_id}", f"--dataset.root={data.root}",
-         "--steps=300", "--batch_size=32", "--num_workers=0", "--policy.optimizer_lr=1e-3",
-         "--policy.scheduler_warmup_steps=20", "--save_freq=300", "--log_freq=100", f"--output_dir={out}"],
+        [
+            "--policy.type=affordtraj",
+            "--policy.preset=small",
+            "--policy.down_dims=[32,64]",
+            "--policy.diffusion_step_embed_dim=32",
+            f"--dataset.repo_id={data.repo_id}",
+            f"--dataset.root={data.root}",
+            "--steps=300",
+            "--batch_size=32",
+            "--num_workers=0",
+            "--policy.optimizer_lr=1e-3",
+            "--policy.scheduler_warmup_steps=20",
+            "--save_freq=300",
+            "--log_freq=100",
+            f"--output_dir={out}",
+        ],
         tmp_path,
         extra_env={"AFFORDTRAJ_FAST_DATASET": "1"},
     )
@@ -62,8 +89,13 @@ def test_pose_model_trained_by_lerobot_train_beats_hold_last_on_late_motion(tmp_
     report = tmp_path / "eval_pose"
     proc = run_cli(
         "affordtraj-eval-pose",
-        [f"--policy.path={ckpt}", f"--dataset.repo_id={heldout.repo_id}", f"--dataset.root={heldout.root}",
-         f"--output_dir={report}", "--bootstrap=200"],
+        [
+            f"--policy.path={ckpt}",
+            f"--dataset.repo_id={heldout.repo_id}",
+            f"--dataset.root={heldout.root}",
+            f"--output_dir={report}",
+            "--bootstrap=200",
+        ],
         tmp_path,
     )
     print(proc.stdout[-3000:])

@@ -10,7 +10,9 @@ from lerobot_affordtraj.fast_dataset import disable_fast_delta_queries, enable_f
 
 def items(dataset, indices):
     cfg = AffordTrajConfig(preset="small", device="cpu")
-    ds = LeRobotDataset(dataset.repo_id, root=dataset.root, delta_timestamps=resolve_delta_timestamps(cfg, dataset.meta))
+    ds = LeRobotDataset(
+        dataset.repo_id, root=dataset.root, delta_timestamps=resolve_delta_timestamps(cfg, dataset.meta)
+    )
     return [ds[i] for i in indices]
 
 

@@ -15,7 +15,9 @@ from lerobot_affordtraj.geometry.pointcloud import (
 
 def _cloud(m=2000, seed=0):
     rng = np.random.default_rng(seed)
-    return rng.uniform(-1, 1, size=(m, 3)).astype(np.float32), rng.integers(0, 256, size=(m, 3), dtype=np.uint8)
+    return rng.uniform(-1, 1, size=(m, 3)).astype(np.float32), rng.integers(
+        0, 256, size=(m, 3), dtype=np.uint8
+    )
 
 
 def test_fpsample_and_torch_fps_agree():
@@ -46,8 +48,14 @@ def test_invalid_points_crop_and_segmentation_are_removed():
     valid[100:200] = False
     seg = np.where(np.arange(3000) % 2 == 0, 18, 16)
     out = prepare_point_cloud(
-        xyz, rgb, 64, workspace_min=(-0.5, -0.5, -0.5), workspace_max=(0.5, 0.5, 0.5),
-        valid_mask=valid, segmentation=seg, keep_segmentation_ids=[18],
+        xyz,
+        rgb,
+        64,
+        workspace_min=(-0.5, -0.5, -0.5),
+        workspace_max=(0.5, 0.5, 0.5),
+        valid_mask=valid,
+        segmentation=seg,
+        keep_segmentation_ids=[18],
     )
     assert out.shape == (64, 6) and out.dtype == np.float32
     assert np.isfinite(out).all()
@@ -113,6 +121,6 @@ def test_segment_quota_keeps_a_small_object_resolved():
     seg = np.concatenate([np.zeros(5000, int), np.full(80, 18)])
     plain = prepare_point_cloud(xyz, None, 128, segmentation=seg)
     quota = prepare_point_cloud(xyz, None, 128, segmentation=seg, segment_quota={18: 40})
-    near = lambda pc: int((np.abs(pc[:, :3] - [0.1, 0.1, 0.02]).max(1) <= 0.0201).sum())  # noqa: E731
+    near = lambda pc: int((np.abs(pc[:, :3] - [0.1, 0.1, 0.02]).max(1) <= 0.0201).sum())
     assert near(quota) >= 40 > near(plain)
     assert quota.shape == (128, 6) and len(np.unique(quota[:, :3], axis=0)) == 128  # no duplicates

@@ -12,7 +12,9 @@ from .helpers import frame_observation, make_tiny_policy, training_batch
 @pytest.mark.parametrize("conditioning", sorted(CONDITIONING_MODES))
 @pytest.mark.parametrize("prediction_type", ["epsilon", "sample"])
 def test_forward_and_backward_each_conditioning(synthetic_dataset, conditioning, prediction_type):
-    policy, pre, _ = make_tiny_policy(synthetic_dataset, conditioning=conditioning, prediction_type=prediction_type)
+    policy, pre, _ = make_tiny_policy(
+        synthetic_dataset, conditioning=conditioning, prediction_type=prediction_type
+    )
     batch = pre(training_batch(synthetic_dataset, policy))
     assert batch[OBS_POINTCLOUD].shape == (4, 2, 64, 6)
     loss, info = policy.forward(batch)
@@ -120,17 +122,31 @@ def test_wrong_point_cloud_shape_names_key_and_fix(synthetic_dataset):
     policy, pre, _ = make_tiny_policy(synthetic_dataset)
     obs = frame_observation(synthetic_dataset, 0)
     obs[OBS_POINTCLOUD] = obs[OBS_POINTCLOUD][:50]
-    with pytest.raises(ValueError, match=r"'observation\.pointcloud' has shape \(1, 50, 6\), expected \(B, 64, 6\)"):
+    with pytest.raises(
+        ValueError, match=r"'observation\.pointcloud' has shape \(1, 50, 6\), expected \(B, 64, 6\)"
+    ):
         policy.select_action(pre(obs))
 
 
 @pytest.mark.parametrize(
     "change, match",
     [
-        (lambda b: b.update({OBS_STATE: b[OBS_STATE][..., :2]}), r"'observation\.state' has shape \(1, 2\).*4-value state"),
-        (lambda b: b.update({OBS_STATE: b[OBS_STATE].double()}), r"'observation\.state' is torch\.float64.*float32"),
-        (lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD].expand(2, -1, -1)}), "disagree on the batch size"),
-        (lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD][..., :3]}), r"'observation\.pointcloud' has shape \(1, 64, 3\)"),
+        (
+            lambda b: b.update({OBS_STATE: b[OBS_STATE][..., :2]}),
+            r"'observation\.state' has shape \(1, 2\).*4-value state",
+        ),
+        (
+            lambda b: b.update({OBS_STATE: b[OBS_STATE].double()}),
+            r"'observation\.state' is torch\.float64.*float32",
+        ),
+        (
+            lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD].expand(2, -1, -1)}),
+            "disagree on the batch size",
+        ),
+        (
+            lambda b: b.update({OBS_POINTCLOUD: b[OBS_POINTCLOUD][..., :3]}),
+            r"'observation\.pointcloud' has shape \(1, 64, 3\)",
+        ),
     ],
 )
 def test_bad_inference_inputs_name_the_key(synthetic_dataset, change, match):
@@ -166,7 +182,9 @@ def test_dataset_lacking_required_feature_names_key_and_fix(synthetic_dataset):
     cfg = AffordTrajConfig(**TINY, conditioning="full")
     cfg.output_features = {"action": features.pop("action")}
     cfg.input_features = {k: v for k, v in features.items() if k != OBS_CONTACT_POINT}
-    with pytest.raises(ValueError, match=r"needs the input feature 'observation\.contact_point'.*--policy\.conditioning=dp3"):
+    with pytest.raises(
+        ValueError, match=r"needs the input feature 'observation\.contact_point'.*--policy\.conditioning=dp3"
+    ):
         AffordTrajPolicy(cfg)
 
 
@@ -182,7 +200,9 @@ def test_affordance_trajectory_is_propagated_from_ground_truth_in_training(synth
     policy, pre, _ = make_tiny_policy(synthetic_dataset)
     batch = pre(training_batch(synthetic_dataset, policy))
     policy.train()
-    torch.testing.assert_close(policy.model.trajectory(batch), batch[OBS_AFFORDANCE_TRAJECTORY][:, -1], atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        policy.model.trajectory(batch), batch[OBS_AFFORDANCE_TRAJECTORY][:, -1], atol=1e-5, rtol=0
+    )
 
 
 def test_inference_trajectory_comes_from_the_pose_model_deterministically(synthetic_dataset, monkeypatch):
@@ -190,7 +210,9 @@ def test_inference_trajectory_comes_from_the_pose_model_deterministically(synthe
     batch = pre(training_batch(synthetic_dataset, policy))
     calls = []
     original = policy.model.pose_model.sample
-    monkeypatch.setattr(policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k))
+    monkeypatch.setattr(
+        policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k)
+    )
     policy.eval()
     a, b = policy.model.trajectory(batch), policy.model.trajectory(batch)
     assert len(calls) == 2 and torch.equal(a, b) and a.shape == (4, 4, 3)
@@ -204,7 +226,9 @@ def test_training_on_noised_or_predicted_poses(synthetic_dataset, source, monkey
     batch = pre(training_batch(synthetic_dataset, policy))
     calls = []
     original = policy.model.pose_model.sample
-    monkeypatch.setattr(policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k))
+    monkeypatch.setattr(
+        policy.model.pose_model, "sample", lambda *a, **k: calls.append(1) or original(*a, **k)
+    )
     policy.train()
     tau = policy.model.trajectory(batch)
     gt = batch[OBS_AFFORDANCE_TRAJECTORY][:, -1]

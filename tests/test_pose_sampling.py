@@ -20,7 +20,15 @@ def _frame(i: int) -> int:
 
 @pytest.mark.parametrize(
     ("conditioning", "explicit", "expected"),
-    [("full", None, 0), ("traj", None, 0), ("spot", None, 0), ("dp3", None, 7), ("contact", None, 7), ("full", 7, 7), ("dp3", 3, 3)],
+    [
+        ("full", None, 0),
+        ("traj", None, 0),
+        ("spot", None, 0),
+        ("dp3", None, 7),
+        ("contact", None, 7),
+        ("full", 7, 7),
+        ("dp3", 3, 3),
+    ],
 )
 def test_sampler_drop_resolves_per_mode(conditioning, explicit, expected):
     cfg = AffordTrajConfig(conditioning=conditioning, drop_n_last_frames=explicit, device="cpu")

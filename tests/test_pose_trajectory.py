@@ -82,10 +82,14 @@ def test_learns_constant_velocity_motion():
     dot = (pred[..., 3:] * future[..., 3:]).sum(-1).abs().clamp(max=1)
     r_err = torch.rad2deg(2 * torch.acos(dot)).mean(0)
     hold = (history[:, -1:, :3] - future[..., :3]).norm(dim=-1).mean(0)
-    hold_r = torch.rad2deg(2 * torch.acos((history[:, -1:, 3:] * future[..., 3:]).sum(-1).abs().clamp(max=1))).mean(0)
+    hold_r = torch.rad2deg(
+        2 * torch.acos((history[:, -1:, 3:] * future[..., 3:]).sum(-1).abs().clamp(max=1))
+    ).mean(0)
     for k in range(4):
-        print(f"k={k + 1}: translation error {t_err[k] * 1000:.2f} mm (hold-last {hold[k] * 1000:.2f} mm), "
-              f"rotation error {r_err[k]:.2f} deg (hold-last {hold_r[k]:.2f} deg)")
+        print(
+            f"k={k + 1}: translation error {t_err[k] * 1000:.2f} mm (hold-last {hold[k] * 1000:.2f} mm), "
+            f"rotation error {r_err[k]:.2f} deg (hold-last {hold_r[k]:.2f} deg)"
+        )
     assert (t_err < hold).all() and (t_err[1:] < 0.5 * hold[1:]).all(), t_err
     assert t_err.max() < 0.015 and r_err.max() < 4.0 and (r_err < hold_r).all(), r_err
 
@@ -98,10 +102,16 @@ def test_hold_reference_keeps_the_last_orientation_and_continues_translation():
 
     a = 0.1
     turn = torch.tensor([math.cos(a / 2), 0.0, 0.0, math.sin(a / 2)])
-    history = torch.stack([torch.cat([torch.zeros(3), torch.tensor([1.0, 0, 0, 0])]),
-                           torch.cat([torch.tensor([0.01, 0, 0]), turn])])[None]
+    history = torch.stack(
+        [
+            torch.cat([torch.zeros(3), torch.tensor([1.0, 0, 0, 0])]),
+            torch.cat([torch.tensor([0.01, 0, 0]), turn]),
+        ]
+    )[None]
     hold = PoseTrajectoryDiffusion(denoiser="mlp", horizon=4, rotation_reference="hold").reference(history)
-    velocity = PoseTrajectoryDiffusion(denoiser="mlp", horizon=4, rotation_reference="velocity").reference(history)
+    velocity = PoseTrajectoryDiffusion(denoiser="mlp", horizon=4, rotation_reference="velocity").reference(
+        history
+    )
     torch.testing.assert_close(hold[..., :3], constant_velocity(history, 4)[..., :3])
     torch.testing.assert_close(hold[0, :, 3:], turn.expand(4, 4))
     torch.testing.assert_close(velocity, constant_velocity(history, 4))

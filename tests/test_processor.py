@@ -12,7 +12,10 @@ from lerobot_affordtraj.constants import (
     OBS_POINTCLOUD,
     OBS_STATE,
 )
-from lerobot_affordtraj.processor_affordtraj import GEOMETRY_NORMALIZER_NAME, AffordTrajGeometryNormalizerStep
+from lerobot_affordtraj.processors.geometry_normalizer import (
+    GEOMETRY_NORMALIZER_NAME,
+    AffordTrajGeometryNormalizerStep,
+)
 
 from .helpers import frame_observation, make_tiny_policy
 
@@ -44,8 +47,12 @@ def test_geometry_shares_the_point_cloud_frame(synthetic_dataset):
     stats = synthetic_dataset.meta.stats[OBS_POINTCLOUD]
     lo, hi = torch.as_tensor(stats["min"]).float(), torch.as_tensor(stats["max"]).float()
     centre, scale = (lo[:3] + hi[:3]) / 2, (hi[:3] - lo[:3]).max() / 2
-    torch.testing.assert_close(out[OBS_AFFORDANCE_TRAJECTORY][0], (obs[OBS_AFFORDANCE_TRAJECTORY] - centre) / scale)
-    torch.testing.assert_close(out[OBS_POINTCLOUD][0, :, 3:], 2 * (obs[OBS_POINTCLOUD][:, 3:] - lo[3:]) / (hi[3:] - lo[3:]) - 1)
+    torch.testing.assert_close(
+        out[OBS_AFFORDANCE_TRAJECTORY][0], (obs[OBS_AFFORDANCE_TRAJECTORY] - centre) / scale
+    )
+    torch.testing.assert_close(
+        out[OBS_POINTCLOUD][0, :, 3:], 2 * (obs[OBS_POINTCLOUD][:, 3:] - lo[3:]) / (hi[3:] - lo[3:]) - 1
+    )
 
 
 def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
@@ -61,18 +68,28 @@ def test_rigid_maths_commutes_with_normalization(synthetic_dataset):
         return propagate(o[OBS_OBJECT_POSE_TRAJECTORY], c_obj)
 
     metric = tau(obs)
-    torch.testing.assert_close(metric, obs[OBS_AFFORDANCE_TRAJECTORY], atol=1e-5, rtol=0)  # dataset is consistent
+    torch.testing.assert_close(
+        metric, obs[OBS_AFFORDANCE_TRAJECTORY], atol=1e-5, rtol=0
+    )  # dataset is consistent
     step = pre.steps[-1]
-    torch.testing.assert_close(tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}), step.normalize_points(metric),
-                               atol=1e-5, rtol=0)
+    torch.testing.assert_close(
+        tau({k: v[0] for k, v in out.items() if torch.is_tensor(v)}),
+        step.normalize_points(metric),
+        atol=1e-5,
+        rtol=0,
+    )
 
 
 def test_quaternions_pass_through_translations_scaled(synthetic_dataset):
     _, pre, _ = make_tiny_policy(synthetic_dataset, conditioning="spot")
     obs = frame_observation(synthetic_dataset, 7)
     out = pre(obs)
-    torch.testing.assert_close(out[OBS_OBJECT_POSE_TRAJECTORY][0, :, 3:], obs[OBS_OBJECT_POSE_TRAJECTORY][:, 3:])
-    assert not torch.allclose(out[OBS_OBJECT_POSE_TRAJECTORY][0, :, :3], obs[OBS_OBJECT_POSE_TRAJECTORY][:, :3])
+    torch.testing.assert_close(
+        out[OBS_OBJECT_POSE_TRAJECTORY][0, :, 3:], obs[OBS_OBJECT_POSE_TRAJECTORY][:, 3:]
+    )
+    assert not torch.allclose(
+        out[OBS_OBJECT_POSE_TRAJECTORY][0, :, :3], obs[OBS_OBJECT_POSE_TRAJECTORY][:, :3]
+    )
 
 
 def test_state_is_min_max_normalized(synthetic_dataset):

@@ -3,8 +3,9 @@
 import cv2
 import pytest
 
-from lerobot_affordtraj.cli.quickstart import parse_losses, plot_results, wilson_interval
+from lerobot_affordtraj.cli.quickstart import parse_losses, plot_results
 from lerobot_affordtraj.plots import loss_curve, pyplot, success_bars
+from lerobot_affordtraj.stats import wilson_interval
 
 
 def test_wilson_interval_known_values():
@@ -15,15 +16,18 @@ def test_wilson_interval_known_values():
 
 
 def test_parse_losses_reads_lerobot_big_numbers():
-    log = ("INFO 2026 ot_train.py:641 step:50 smpl:3K ep:1 epch:0.5 loss:2.153 grdn:5.2 lr:5e-06\n"
-           "INFO 2026 ot_train.py:641 step:1K smpl:32K ep:9 epch:4.5 loss:0.0421 grdn:1.0\n")
+    log = (
+        "INFO 2026 ot_train.py:641 step:50 smpl:3K ep:1 epch:0.5 loss:2.153 grdn:5.2 lr:5e-06\n"
+        "INFO 2026 ot_train.py:641 step:1K smpl:32K ep:9 epch:4.5 loss:0.0421 grdn:1.0\n"
+    )
     assert parse_losses(log) == [(50, 2.153), (1000, 0.0421)]
     assert parse_losses(log, log_freq=50) == [(50, 2.153), (100, 0.0421)]
 
 
 def test_plot_is_written_with_labelled_axes_and_interval(tmp_path):
-    path = plot_results([(50, 2.0), (100, 1.0), (150, 0.5)], [True, False, True], tmp_path / "p.png", "t",
-                        seeds=[10, 11, 12])
+    path = plot_results(
+        [(50, 2.0), (100, 1.0), (150, 0.5)], [True, False, True], tmp_path / "p.png", "t", seeds=[10, 11, 12]
+    )
     image = cv2.imread(str(path))
     assert image is not None and image.shape[1] == 13 * 120
 
@@ -48,15 +52,17 @@ def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
 
     from lerobot_affordtraj.benchmark import run_logged
 
-    script = ("import logging, time\nfrom tqdm import tqdm, trange\n"
-              "for _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
-              # LeRobot's rollout bar: leave=False and a set_postfix (a forced redraw) at every step
-              "outer = trange(3, desc='Stepping through eval batches')\n"
-              "for episode in outer:\n"
-              "    bar = trange(100, desc='Running rollout with at most 100 steps', leave=False)\n"
-              "    for i in bar:\n        bar.set_postfix({'running_success_rate': '0.0%'})\n"
-              "    bar.close()\n"
-              "    logging.warning('episode %d done', episode)\n")
+    script = (
+        "import logging, time\nfrom tqdm import tqdm, trange\n"
+        "for _ in tqdm(range(300)):\n    time.sleep(0.002)\n"
+        # LeRobot's rollout bar: leave=False and a set_postfix (a forced redraw) at every step
+        "outer = trange(3, desc='Stepping through eval batches')\n"
+        "for episode in outer:\n"
+        "    bar = trange(100, desc='Running rollout with at most 100 steps', leave=False)\n"
+        "    for i in bar:\n        bar.set_postfix({'running_success_rate': '0.0%'})\n"
+        "    bar.close()\n"
+        "    logging.warning('episode %d done', episode)\n"
+    )
     log = run_logged([sys.executable, "-c", script], tmp_path / "child.log", echo=False)
     assert "300/300" in log and log.count("done") == 3
     assert len(log.splitlines()) < 12, log

@@ -16,7 +16,9 @@ DATA = Path(__file__).parent / "data"
 ATOL = 1e-5
 
 
-def load_io(path: Path = DATA / "reference_io.safetensors") -> tuple[list[dict[str, torch.Tensor]], list[torch.Tensor], dict[str, str]]:
+def load_io(
+    path: Path = DATA / "reference_io.safetensors",
+) -> tuple[list[dict[str, torch.Tensor]], list[torch.Tensor], dict[str, str]]:
     """The recorded observations (as the preprocessor receives them, minus "task") and actions, and metadata."""
     with safe_open(str(path), "pt") as f:
         meta = f.metadata()
@@ -45,4 +47,6 @@ def test_a_committed_checkpoint_loads_and_acts_as_when_it_was_saved():
     anchor = next(s for s in pre.steps if type(s).__name__ == "AffordTrajAnchorStep").anchors[0]
     print(f"max |action - recorded| over {len(frames)} frames: {worst:.2e} (anchor via {anchor.method})")
     assert anchor.method == "transfer"
-    assert worst <= ATOL, f"actions differ from the ones recorded at commit {meta['made_at_commit']} by {worst:.2e}"
+    assert worst <= ATOL, (
+        f"actions differ from the ones recorded at commit {meta['made_at_commit']} by {worst:.2e}"
+    )

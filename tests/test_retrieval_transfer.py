@@ -38,7 +38,11 @@ def object_image(shape: str, colour, size=SIZE, scale=1.0, seed=0):
     return img, mask > 0
 
 
-TASKS = {"pick": ("disc", 0), "stack": ("square", 60), "insert": ("bar", 120)}  # shape, base hue (OpenCV 0-180)
+TASKS = {
+    "pick": ("disc", 0),
+    "stack": ("square", 60),
+    "insert": ("bar", 120),
+}  # shape, base hue (OpenCV 0-180)
 
 
 def instance_colour(hue: int, inst: int):
@@ -53,8 +57,15 @@ def build_memory(encoder) -> AffordanceMemory:
         for inst in range(4):  # several instances per task: other colours and sizes
             img, mask = object_image(shape, instance_colour(hue, inst), scale=0.8 + 0.1 * inst, seed=inst)
             z = encoder.encode(img[None], mask[None])[0]
-            memory.add(task, contact=[0.01 * inst, 0, t_i], embedding=z, pose=[0, 0, 0, 1, 0, 0, 0], crop=img,
-                       contact_pixel=[SIZE / 2, SIZE / 2], encoder=encoder.name)
+            memory.add(
+                task,
+                contact=[0.01 * inst, 0, t_i],
+                embedding=z,
+                pose=[0, 0, 0, 1, 0, 0, 0],
+                crop=img,
+                contact_pixel=[SIZE / 2, SIZE / 2],
+                encoder=encoder.name,
+            )
     return memory
 
 
@@ -64,7 +75,9 @@ def test_color_shape_retrieval_finds_the_right_neighbour():
     assert len(memory) == 12 and memory.tasks == list(TASKS)
     for task, (shape, hue) in TASKS.items():
         for inst in range(4):
-            query, mask = object_image(shape, instance_colour(hue, inst), scale=0.8 + 0.1 * inst, seed=100 + inst)
+            query, mask = object_image(
+                shape, instance_colour(hue, inst), scale=0.8 + 0.1 * inst, seed=100 + inst
+            )
             index, sim = memory.retrieve(task, enc.encode(query[None], mask[None])[0])
             assert memory.tasks[int(memory.task_index[index])] == task  # within the task
             assert index == list(TASKS).index(task) * 4 + inst, (task, inst, index, sim)
@@ -96,10 +109,19 @@ def tiny_clip_dir(tmp_path_factory):
 
     path = tmp_path_factory.mktemp("tiny_clip")
     torch.manual_seed(0)
-    config = CLIPVisionConfig(hidden_size=32, intermediate_size=64, num_hidden_layers=2, num_attention_heads=2,
-                              image_size=32, patch_size=8, projection_dim=16)
+    config = CLIPVisionConfig(
+        hidden_size=32,
+        intermediate_size=64,
+        num_hidden_layers=2,
+        num_attention_heads=2,
+        image_size=32,
+        patch_size=8,
+        projection_dim=16,
+    )
     CLIPVisionModelWithProjection(config).save_pretrained(path)
-    CLIPImageProcessor(size={"shortest_edge": 32}, crop_size={"height": 32, "width": 32}).save_pretrained(path)
+    CLIPImageProcessor(size={"shortest_edge": 32}, crop_size={"height": 32, "width": 32}).save_pretrained(
+        path
+    )
     return path
 
 
@@ -129,7 +151,9 @@ DEPTH_Z = 0.6
 def textured_scene(angle_deg: float, shift, seed=0):
     """A 320x240 RGB-D view of a textured planar object at depth 0.6 m, rotated in-plane and shifted."""
     rng = np.random.default_rng(seed)
-    tex = cv2.resize(rng.integers(0, 256, (12, 12, 3), dtype=np.uint8), (96, 96), interpolation=cv2.INTER_NEAREST)
+    tex = cv2.resize(
+        rng.integers(0, 256, (12, 12, 3), dtype=np.uint8), (96, 96), interpolation=cv2.INTER_NEAREST
+    )
     tex = cv2.GaussianBlur(tex, (3, 3), 0)
     img = np.full((240, 320, 3), 90, np.uint8)
     mask = np.zeros((240, 320), np.uint8)
@@ -152,12 +176,16 @@ def test_sift_transfer_recovers_the_contact_point_in_3d():
     contact_px = np.array([190.0, 100.0])  # on the object in the source image
     src_crop, src_cmask, src_box = crop_object(src_img, src_mask)
     tgt_crop, tgt_cmask, tgt_box = crop_object(tgt_img, tgt_mask)
-    matched_crop_px = SiftRansacMatcher().match(src_crop, src_box.to_crop(contact_px), tgt_crop, tgt_cmask, src_cmask)
+    matched_crop_px = SiftRansacMatcher().match(
+        src_crop, src_box.to_crop(contact_px), tgt_crop, tgt_cmask, src_cmask
+    )
     matched = tgt_box.to_image(matched_crop_px)
     c_tgt = back_project(matched, tgt_depth, K)
     expected = back_project(affine @ np.append(contact_px, 1.0), tgt_depth, K)
     err = np.linalg.norm(c_tgt - expected)
-    print(f"SIFT+RANSAC contact transfer error: {err * 1000:.2f} mm ({np.linalg.norm(matched - affine @ np.append(contact_px, 1)):.2f} px)")
+    print(
+        f"SIFT+RANSAC contact transfer error: {err * 1000:.2f} mm ({np.linalg.norm(matched - affine @ np.append(contact_px, 1)):.2f} px)"
+    )
     assert err < 0.004  # 4 mm at 0.6 m (about 2 px)
 
 
@@ -186,8 +214,16 @@ def test_dinov2_backend_runs_end_to_end_on_a_tiny_random_model(tmp_path):
     from transformers import Dinov2Config, Dinov2Model
 
     torch.manual_seed(0)
-    Dinov2Model(Dinov2Config(hidden_size=32, num_hidden_layers=1, num_attention_heads=2, intermediate_size=64,
-                             patch_size=8, image_size=64)).save_pretrained(tmp_path)
+    Dinov2Model(
+        Dinov2Config(
+            hidden_size=32,
+            num_hidden_layers=1,
+            num_attention_heads=2,
+            intermediate_size=64,
+            patch_size=8,
+            image_size=64,
+        )
+    ).save_pretrained(tmp_path)
     matcher = DinoV2Matcher(tmp_path)
     src_img, src_mask, _, _ = textured_scene(0, (0, 0))
     tgt_img, tgt_mask, tgt_depth, _ = textured_scene(10, (5, 5))

@@ -41,8 +41,12 @@ def test_target_frame_conversion_inverts():
 
 def test_inverse_and_compose_match_matrices():
     a, b = random_poses(10, seed=3), random_poses(10, seed=4)
-    torch.testing.assert_close(pose_to_matrix(pose_compose(a, b)), pose_to_matrix(a) @ pose_to_matrix(b), atol=1e-6, rtol=0)
-    torch.testing.assert_close(pose_to_matrix(pose_inverse(a)), torch.linalg.inv(pose_to_matrix(a)), atol=1e-6, rtol=0)
+    torch.testing.assert_close(
+        pose_to_matrix(pose_compose(a, b)), pose_to_matrix(a) @ pose_to_matrix(b), atol=1e-6, rtol=0
+    )
+    torch.testing.assert_close(
+        pose_to_matrix(pose_inverse(a)), torch.linalg.inv(pose_to_matrix(a)), atol=1e-6, rtol=0
+    )
     p = torch.randn(10, 3, dtype=torch.float64)
     torch.testing.assert_close(pose_apply(pose_inverse(a), pose_apply(a, p)), p, atol=1e-6, rtol=0)
 
@@ -69,14 +73,17 @@ def test_rotation_vectors_round_trip_and_small_angles():
     tiny = torch.tensor([[1e-9, -2e-9, 3e-9]], dtype=torch.float64)
     torch.testing.assert_close(quat_to_rotvec(rotvec_to_quat(tiny)), tiny, atol=1e-15, rtol=1e-6)
     r = torch.tensor([[0.0, 0.0, 0.5]], dtype=torch.float64)  # 0.5 rad about z
-    assert quat_angle_deg(rotvec_to_quat(r), torch.tensor([[1.0, 0, 0, 0]], dtype=torch.float64)).item() == \
-        pytest.approx(torch.rad2deg(torch.tensor(0.5)).item())
+    assert quat_angle_deg(
+        rotvec_to_quat(r), torch.tensor([[1.0, 0, 0, 0]], dtype=torch.float64)
+    ).item() == pytest.approx(torch.rad2deg(torch.tensor(0.5)).item())
 
 
 def test_constant_velocity_repeats_the_last_motion():
     from lerobot_affordtraj.geometry.se3 import constant_velocity, rotvec_to_quat
 
-    step = torch.cat([torch.tensor([0.01, -0.02, 0.0]), rotvec_to_quat(torch.tensor([0.0, 0.1, 0.0]))]).double()
+    step = torch.cat(
+        [torch.tensor([0.01, -0.02, 0.0]), rotvec_to_quat(torch.tensor([0.0, 0.1, 0.0]))]
+    ).double()
     p0 = random_poses(1, seed=7)[0]
     # A world-frame motion: translation adds the step, rotation is left-multiplied by it.
     poses = [p0]

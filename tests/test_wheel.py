@@ -17,14 +17,21 @@ import pytest
 from .helpers import REPO_ID, offline_env
 
 REPO = Path(__file__).resolve().parents[1]
-OWN = ("lerobot_policy_affordtraj", "__editable__.lerobot_policy_affordtraj", "__editable___lerobot_policy_affordtraj")
+OWN = (
+    "lerobot_policy_affordtraj",
+    "__editable__.lerobot_policy_affordtraj",
+    "__editable___lerobot_policy_affordtraj",
+)
 
 
 def _run(cmd, env, cwd=None, timeout=300):
-    proc = subprocess.run([str(c) for c in cmd], env=env, cwd=cwd, capture_output=True, text=True,
-                          timeout=timeout, check=False)
+    proc = subprocess.run(
+        [str(c) for c in cmd], env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False
+    )
     if proc.returncode != 0:
-        pytest.fail(f"{' '.join(map(str, cmd))} exited {proc.returncode}\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}")
+        pytest.fail(
+            f"{' '.join(map(str, cmd))} exited {proc.returncode}\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+        )
     return proc
 
 
@@ -34,12 +41,16 @@ def test_wheel_installs_into_a_fresh_venv_and_trains(synthetic_dataset, tmp_path
     env.pop("PYTHONPATH", None)
     # Build from a clean export of the committed tree plus the working files (what `git archive` would ship).
     src = tmp_path / "src_tree"
-    files = _run(["git", "ls-files", "--cached", "--others", "--exclude-standard"], env, cwd=REPO).stdout.split()
+    files = _run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard"], env, cwd=REPO
+    ).stdout.split()
     for rel in files:
         if (REPO / rel).is_file():
             (src / rel).parent.mkdir(parents=True, exist_ok=True)
             (src / rel).write_bytes((REPO / rel).read_bytes())
-    _run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", tmp_path / "dist", src], env)
+    _run(
+        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", tmp_path / "dist", src], env
+    )
     (wheel,) = (tmp_path / "dist").glob("lerobot_policy_affordtraj-*-py3-none-any.whl")
 
     base = tmp_path / "base_site"
@@ -50,7 +61,9 @@ def test_wheel_installs_into_a_fresh_venv_and_trains(synthetic_dataset, tmp_path
     venv = tmp_path / "venv"
     _run([getattr(sys, "_base_executable", sys.executable), "-m", "venv", venv], env)
     py = venv / "bin" / "python"
-    site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], env).stdout.strip())
+    site = Path(
+        _run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], env).stdout.strip()
+    )
     (site / "_base_site.pth").write_text(f"{base}\n")
 
     install = _run([py, "-m", "pip", "install", "--no-input", wheel], env)
@@ -62,7 +75,22 @@ def test_wheel_installs_into_a_fresh_venv_and_trains(synthetic_dataset, tmp_path
     assert (venv / "bin" / "affordtraj-benchmark").exists()
 
     out = tmp_path / "train"
-    _run([py, "-m", "lerobot.scripts.lerobot_train", "--policy.type=affordtraj", "--policy.preset=small",
-          f"--dataset.repo_id={REPO_ID}", f"--dataset.root={synthetic_dataset.root}", "--steps=2",
-          "--batch_size=2", "--num_workers=0", f"--output_dir={out}", "--wandb.enable=false"], env, timeout=300)
+    _run(
+        [
+            py,
+            "-m",
+            "lerobot.scripts.lerobot_train",
+            "--policy.type=affordtraj",
+            "--policy.preset=small",
+            f"--dataset.repo_id={REPO_ID}",
+            f"--dataset.root={synthetic_dataset.root}",
+            "--steps=2",
+            "--batch_size=2",
+            "--num_workers=0",
+            f"--output_dir={out}",
+            "--wandb.enable=false",
+        ],
+        env,
+        timeout=300,
+    )
     assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").exists()

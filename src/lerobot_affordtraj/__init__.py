@@ -10,13 +10,11 @@ the model, simulators and robot / camera SDKs are imported only where they are u
 from . import cameras  # noqa: F401  (registers --robot.cameras.<name>.type=affordtraj_realsense)
 from .configuration_affordtraj import AffordTrajConfig
 from .fast_dataset import maybe_enable_from_env
-from .processor_affordtraj import (
-    AffordTrajAnchorStep,
-    AffordTrajGeometryNormalizerStep,
-    make_affordtraj_pre_post_processors,
-)
+from .processor_affordtraj import make_affordtraj_pre_post_processors
+from .processors.anchor_step import AffordTrajAnchorStep
+from .processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
+from .processors.rgbd_perception_step import AffordTrajRgbdPerceptionStep  # noqa: F401  (registers the rollout step)
 from .progress import configure_log_level_from_env
-from .real.perception_step import AffordTrajRgbdPerceptionStep  # noqa: F401  (registers the rollout RGB-D step)
 from .robots.affordtraj_a1 import AffordTrajA1Config  # noqa: F401  (registers --robot.type=affordtraj_a1)
 from .robots.affordtraj_ur7e import AffordTrajUR7eConfig  # noqa: F401  (registers --robot.type=affordtraj_ur7e)
 from .sim.maniskill.config import ManiSkillEnvConfig  # noqa: F401  (registers --env.type=maniskill)

@@ -12,7 +12,6 @@ Methods are `AffordTrajConfig.conditioning` values (`configuration_affordtraj.CO
 
 import json
 import logging
-import math
 import os
 import re
 import shutil
@@ -24,27 +23,51 @@ from pathlib import Path
 
 import numpy as np
 
+from .configuration_affordtraj import METHOD_NAMES
 from .fast_dataset import ENV_VAR
 from .progress import LOG_INTERVAL_S
 from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
+from .stats import mcnemar_exact, wilson_interval
 
 logger = logging.getLogger(__name__)
 
 #: The paper's ManiSkill3 table (mean ± std over 5 seeds × 30 trials, %): method → task → (mean, std).
 PAPER_RESULTS = {
-    "dp3": {"PickCube-v1": (46.0, 7.6), "PegInsertionSide-v1": (23.3, 8.5), "PlugCharger-v1": (11.3, 5.1),
-            "StackCube-v1": (72.0, 7.7), "PokeCube-v1": (76.0, 8.0), "PushCube-v1": (84.7, 6.9)},
-    "afforddp": {"PickCube-v1": (52.7, 3.7), "PegInsertionSide-v1": (36.0, 10.9), "PlugCharger-v1": (14.7, 5.1),
-                 "StackCube-v1": (75.3, 12.8), "PokeCube-v1": (80.0, 8.5), "PushCube-v1": (88.0, 6.9)},
-    "spot": {"PickCube-v1": (56.7, 5.3), "PegInsertionSide-v1": (40.0, 7.5), "PlugCharger-v1": (12.0, 3.8),
-             "StackCube-v1": (84.0, 8.0), "PokeCube-v1": (86.7, 7.5), "PushCube-v1": (93.3, 5.3)},
-    "full": {"PickCube-v1": (60.7, 4.3), "PegInsertionSide-v1": (46.0, 6.0), "PlugCharger-v1": (24.7, 6.9),
-             "StackCube-v1": (92.0, 8.7), "PokeCube-v1": (96.7, 3.3), "PushCube-v1": (100.0, 0.0)},
+    "dp3": {
+        "PickCube-v1": (46.0, 7.6),
+        "PegInsertionSide-v1": (23.3, 8.5),
+        "PlugCharger-v1": (11.3, 5.1),
+        "StackCube-v1": (72.0, 7.7),
+        "PokeCube-v1": (76.0, 8.0),
+        "PushCube-v1": (84.7, 6.9),
+    },
+    "afforddp": {
+        "PickCube-v1": (52.7, 3.7),
+        "PegInsertionSide-v1": (36.0, 10.9),
+        "PlugCharger-v1": (14.7, 5.1),
+        "StackCube-v1": (75.3, 12.8),
+        "PokeCube-v1": (80.0, 8.5),
+        "PushCube-v1": (88.0, 6.9),
+    },
+    "spot": {
+        "PickCube-v1": (56.7, 5.3),
+        "PegInsertionSide-v1": (40.0, 7.5),
+        "PlugCharger-v1": (12.0, 3.8),
+        "StackCube-v1": (84.0, 8.0),
+        "PokeCube-v1": (86.7, 7.5),
+        "PushCube-v1": (93.3, 5.3),
+    },
+    "full": {
+        "PickCube-v1": (60.7, 4.3),
+        "PegInsertionSide-v1": (46.0, 6.0),
+        "PlugCharger-v1": (24.7, 6.9),
+        "StackCube-v1": (92.0, 8.7),
+        "PokeCube-v1": (96.7, 3.3),
+        "PushCube-v1": (100.0, 0.0),
+    },
 }
 #: The paper's column order.
 TASK_ORDER = ALL_TASKS  # the paper's table order (each task file's `table_order`)
-METHOD_NAMES = {"dp3": "DP3", "center": "+Center", "contact": "+Contact", "traj": "+Traj", "spot": "SPOT",
-                "afforddp": "AffordDP", "full": "AffordTrajDP"}
 #: CPU protocol (small preset, 1 training seed): evaluation episodes per task; Peg and Plug fail slowly
 #: (300 steps), so 30.
 CPU_EVAL_EPISODES = {"PegInsertionSide-v1": 30, "PlugCharger-v1": 30}
@@ -88,30 +111,6 @@ class BenchmarkSettings:
     anchor_mode: str = "perception"
 
 
-def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """95 % Wilson score interval of a binomial proportion."""
-    if n == 0:
-        return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def mcnemar_exact(a: list[bool], b: list[bool]) -> tuple[int, int, float]:
-    """Exact (binomial) two-sided McNemar test of paired outcomes: (only a succeeds, only b succeeds, p)."""
-    if len(a) != len(b):
-        raise ValueError(f"paired outcomes must have equal length ({len(a)} vs {len(b)}).")
-    only_a = sum(x and not y for x, y in zip(a, b))
-    only_b = sum(y and not x for x, y in zip(a, b))
-    n, k = only_a + only_b, min(only_a, only_b)
-    if n == 0:
-        return only_a, only_b, 1.0
-    tail = sum(math.comb(n, i) for i in range(k + 1)) / 2**n
-    return only_a, only_b, min(1.0, 2 * tail)
-
-
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
     """The concrete per-task values of `settings` (defaults of the CPU protocol filled in)."""
     return {
@@ -123,9 +122,16 @@ def resolve(task: str, settings: BenchmarkSettings) -> dict:
 
 def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> dict:
     """What identifies a cell: a record with the same key is the same experiment."""
-    return {"task": task, "method": method, "train_seed": seed, **resolve(task, settings),
-            "eval_seed": settings.eval_seed, "preset": settings.preset, "batch_size": settings.batch_size,
-            "anchor_mode": settings.anchor_mode}
+    return {
+        "task": task,
+        "method": method,
+        "train_seed": seed,
+        **resolve(task, settings),
+        "eval_seed": settings.eval_seed,
+        "preset": settings.preset,
+        "batch_size": settings.batch_size,
+        "anchor_mode": settings.anchor_mode,
+    }
 
 
 def load_records(path: Path) -> list[dict]:
@@ -160,9 +166,16 @@ def git_commit() -> str:
     """The commit this code runs at (+ '-dirty' with uncommitted changes), or 'unknown' outside git."""
     root = Path(__file__).resolve().parents[2]
     try:
-        sha = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                               capture_output=True, text=True, check=True).stdout.strip()
+        sha = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, check=True
+        )
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=root,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
         return sha.stdout.strip() + ("-dirty" if dirty else "")
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
@@ -220,9 +233,10 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
             sys.stdout.write(line + "\n")
             sys.stdout.flush()
 
-    with open(log_path, "w") as log, subprocess.Popen(
-        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env
-    ) as proc:
+    with (
+        open(log_path, "w") as log,
+        subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env) as proc,
+    ):
         for raw in proc.stdout:  # bytes, split on "\n" only: "\r" redraws stay within their line
             line = collapse_progress(raw.decode("utf-8", errors="replace").rstrip("\n"))
             if not line:
@@ -275,8 +289,11 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
                 shutil.rmtree(path)
         demos_root.mkdir(parents=True, exist_ok=True)
         report = generate_demos(task, data, num_demos, demo_seed)
-        print(f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
-              f"{report.failed_seeds})", flush=True)
+        print(
+            f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
+            f"{report.failed_seeds})",
+            flush=True,
+        )
         meta = json.loads(meta_path.read_text())
     if memory_path.exists():
         from .affordance.memory import load_memory
@@ -293,38 +310,71 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
 
         memory_data = LeRobotDataset(f"local/{task_name(task)}_memory", root=f"{data}_memory")
         demos = LeRobotDataset(f"local/{task_name(task)}", root=data)
-        memory = build_memory_from_dataset(memory_data, meta["camera"], [meta["source_segmentation_id"]],
-                                           make_image_encoder("color_shape"), motion_dataset=demos)
+        memory = build_memory_from_dataset(
+            memory_data,
+            meta["camera"],
+            [meta["source_segmentation_id"]],
+            make_image_encoder("color_shape"),
+            motion_dataset=demos,
+        )
         tmp = memory_path.with_suffix(".tmp")
         save_memory(memory, tmp)
         tmp.rename(memory_path)
     return data, memory_path, meta
 
 
-def train_command(task: str, method: str, seed: int, steps: int, settings: BenchmarkSettings, data: Path,
-                  memory_path: Path, meta: dict, train_dir: Path) -> list[str]:
+def train_command(
+    task: str,
+    method: str,
+    seed: int,
+    steps: int,
+    settings: BenchmarkSettings,
+    data: Path,
+    memory_path: Path,
+    meta: dict,
+    train_dir: Path,
+) -> list[str]:
     """The real `lerobot-train` of one cell."""
     bin_dir = Path(sys.executable).parent
     return [
-        str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", f"--policy.preset={settings.preset}",
-        f"--policy.conditioning={method}", f"--dataset.repo_id=local/{task_name(task)}", f"--dataset.root={data}",
-        f"--steps={steps}", f"--batch_size={settings.batch_size}", f"--num_workers={settings.num_workers}",
-        f"--seed={seed}", f"--save_freq={steps}", "--log_freq=50", f"--output_dir={train_dir}",
-        f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
+        str(bin_dir / "lerobot-train"),
+        "--policy.type=affordtraj",
+        f"--policy.preset={settings.preset}",
+        f"--policy.conditioning={method}",
+        f"--dataset.repo_id=local/{task_name(task)}",
+        f"--dataset.root={data}",
+        f"--steps={steps}",
+        f"--batch_size={settings.batch_size}",
+        f"--num_workers={settings.num_workers}",
+        f"--seed={seed}",
+        f"--save_freq={steps}",
+        "--log_freq=50",
+        f"--output_dir={train_dir}",
+        f"--policy.affordance_memory_path={memory_path}",
+        f"--policy.anchor_camera={meta['camera']}",
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
-        f"--policy.anchor_mode={settings.anchor_mode}", "--policy.push_to_hub=false", "--wandb.enable=false",
+        f"--policy.anchor_mode={settings.anchor_mode}",
+        "--policy.push_to_hub=false",
+        "--wandb.enable=false",
     ]
 
 
-def eval_command(task: str, method: str, checkpoint: Path, episodes: int, settings: BenchmarkSettings,
-                 eval_dir: Path) -> list[str]:
+def eval_command(
+    task: str, method: str, checkpoint: Path, episodes: int, settings: BenchmarkSettings, eval_dir: Path
+) -> list[str]:
     """The real `lerobot-eval` of one cell (episode i uses seed eval_seed + i)."""
     bin_dir = Path(sys.executable).parent
     perception = settings.anchor_mode == "perception" and method != "dp3"
     return [
-        str(bin_dir / "lerobot-eval"), f"--policy.path={checkpoint}", "--env.type=maniskill", f"--env.task={task}",
-        f"--env.perception={'true' if perception else 'false'}", f"--eval.n_episodes={episodes}",
-        f"--eval.batch_size={settings.eval_batch_size}", f"--seed={settings.eval_seed}", f"--output_dir={eval_dir}",
+        str(bin_dir / "lerobot-eval"),
+        f"--policy.path={checkpoint}",
+        "--env.type=maniskill",
+        f"--env.task={task}",
+        f"--env.perception={'true' if perception else 'false'}",
+        f"--eval.n_episodes={episodes}",
+        f"--eval.batch_size={settings.eval_batch_size}",
+        f"--seed={settings.eval_seed}",
+        f"--output_dir={eval_dir}",
     ]
 
 
@@ -351,47 +401,73 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
 
     t0 = time.perf_counter()
     eval_dir = cell_dir / "eval"
-    eval_log = run_logged(eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
-                          cell_dir / "eval.log", echo=False)
+    eval_log = run_logged(
+        eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
+        cell_dir / "eval.log",
+        echo=False,
+    )
     timings["eval_s"] = time.perf_counter() - t0
     info = json.loads((eval_dir / "eval_info.json").read_text())
     successes = [bool(s) for t in info["per_task"] for s in t["metrics"]["successes"]]
     k, n = sum(successes), len(successes)
-    overlap = set(range(settings.eval_seed, settings.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
+    overlap = set(range(settings.eval_seed, settings.eval_seed + n)) & set(
+        meta["demo_seeds"] + meta["failed_seeds"]
+    )
     if overlap:
-        raise RuntimeError(f"{task}: evaluation seeds {sorted(overlap)} are demo seeds; choose another --eval_seed.")
+        raise RuntimeError(
+            f"{task}: evaluation seeds {sorted(overlap)} are demo seeds; choose another --eval_seed."
+        )
     return {
         **cell_key(task, method, seed, settings),
-        "successes": k, "episodes": n, "success_rate": k / max(n, 1), "wilson95": list(wilson_interval(k, n)),
+        "successes": k,
+        "episodes": n,
+        "success_rate": k / max(n, 1),
+        "wilson95": list(wilson_interval(k, n)),
         "per_seed": {str(settings.eval_seed + i): ok for i, ok in enumerate(successes)},
-        "final_loss": losses[-1][1] if losses else None, "loss_curve": losses[:: max(len(losses) // 50, 1)],
-        "timings_s": timings, "git_commit": git_commit(), "settings": asdict(settings),
+        "final_loss": losses[-1][1] if losses else None,
+        "loss_curve": losses[:: max(len(losses) // 50, 1)],
+        "timings_s": timings,
+        "git_commit": git_commit(),
+        "settings": asdict(settings),
         # frames whose cloud came out empty and reused the previous one (ManiSkillEnv warns on each)
         "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
-        "demo_seeds": meta["demo_seeds"], "contact_label": meta.get("contact_label"),
+        "demo_seeds": meta["demo_seeds"],
+        "contact_label": meta.get("contact_label"),
         "policy_config": json.loads((checkpoint / "config.json").read_text()),
-        "checkpoint": str(checkpoint), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "checkpoint": str(checkpoint),
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "cpu_count": os.cpu_count(),
     }
 
 
-def run_benchmark(tasks: list[str], methods: list[str], seeds: list[int], settings: BenchmarkSettings,
-                  output_dir: Path, results: Path) -> list[dict]:
+def run_benchmark(
+    tasks: list[str],
+    methods: list[str],
+    seeds: list[int],
+    settings: BenchmarkSettings,
+    output_dir: Path,
+    results: Path,
+) -> list[dict]:
     """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it finishes."""
     from .configuration_affordtraj import CONDITIONING_MODES
+
     for task in tasks:
         if task not in TASKS:
             raise ValueError(f"--tasks: {task!r} is not a task; choose from {list(TASKS)}.")
     for method in methods:
         if method not in CONDITIONING_MODES:
-            raise ValueError(f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}.")
+            raise ValueError(
+                f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}."
+            )
     keys = [{k: r.get(k) for k in cell_key(tasks[0], methods[0], 0, settings)} for r in load_records(results)]
     cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
     new = []
     for i, (task, method, seed) in enumerate(cells):
         key = cell_key(task, method, seed, settings)
         if key in keys:
-            print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: done earlier (in {results})", flush=True)
+            print(
+                f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: done earlier (in {results})", flush=True
+            )
             continue
         print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: running", flush=True)
         record = run_cell(task, method, seed, settings, output_dir)
@@ -399,9 +475,12 @@ def run_benchmark(tasks: list[str], methods: list[str], seeds: list[int], settin
         with open(results, "a") as f:
             f.write(json.dumps(record) + "\n")
         lo, hi = record["wilson95"]
-        print(f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: {record['successes']}/{record['episodes']} "
-              f"[{100 * lo:.1f}, {100 * hi:.1f}] %, train {record['timings_s']['train_s']:.0f} s, "
-              f"eval {record['timings_s']['eval_s']:.0f} s", flush=True)
+        print(
+            f"[{i + 1}/{len(cells)}] {task} {method} seed {seed}: {record['successes']}/{record['episodes']} "
+            f"[{100 * lo:.1f}, {100 * hi:.1f}] %, train {record['timings_s']['train_s']:.0f} s, "
+            f"eval {record['timings_s']['eval_s']:.0f} s",
+            flush=True,
+        )
         new.append(record)
     return new
 
@@ -446,8 +525,10 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
             full = np.mean([PAPER_RESULTS[m][t][0] for t in TASK_ORDER])
             avg = f"{shown:.1f}" + ("" if len(tasks) == len(TASK_ORDER) else f" (all 6 tasks: {full:.1f})")
             lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg} |")
-    legend = ("Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's `eval_seed`; "
-              "several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials.")
+    legend = (
+        "Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's `eval_seed`; "
+        "several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials."
+    )
     lines += ["", legend, ""]
     tests = []
     for t in tasks:
@@ -459,15 +540,24 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
                     shared = sorted(set(r["per_seed"]) & set(base["per_seed"]), key=int)
                     if not shared:
                         continue
-                    only_m, only_b, p = mcnemar_exact([r["per_seed"][s] for s in shared],
-                                                      [base["per_seed"][s] for s in shared])
-                    tests.append(f"| {t} | {METHOD_NAMES.get(m, m)} | {r['train_seed']} | {len(shared)} | {only_m} | "
-                                 f"{only_b} | {p:.3g} |")
+                    only_m, only_b, p = mcnemar_exact(
+                        [r["per_seed"][s] for s in shared], [base["per_seed"][s] for s in shared]
+                    )
+                    tests.append(
+                        f"| {t} | {METHOD_NAMES.get(m, m)} | {r['train_seed']} | {len(shared)} | {only_m} | "
+                        f"{only_b} | {p:.3g} |"
+                    )
     if tests:
         name = METHOD_NAMES.get(baseline, baseline)
         header = f"| task | method | training seed | paired episodes | only method succeeds | only {name} succeeds | p |"
-        lines += [f"Paired exact McNemar against {name} on shared evaluation seeds:", "", header,
-                  "|---|---|---|---|---|---|---|", *tests, ""]
+        lines += [
+            f"Paired exact McNemar against {name} on shared evaluation seeds:",
+            "",
+            header,
+            "|---|---|---|---|---|---|---|",
+            *tests,
+            "",
+        ]
     commits = sorted({r["git_commit"] for r in records})
     short = [c[:12] + ("-dirty" if c.endswith("-dirty") else "") for c in commits]
     lines.append(f"Cells ran at commit(s): {', '.join(short)}.")

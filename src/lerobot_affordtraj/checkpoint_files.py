@@ -20,10 +20,14 @@ def read_json(path: Path, what: str) -> dict:
     try:
         return json.loads(Path(path).read_text())
     except json.JSONDecodeError as e:
-        raise ValueError(f"{path}: malformed JSON ({e.msg} at line {e.lineno}, column {e.colno}); the {what} is "
-                         "damaged (an interrupted write or a hand edit?): re-save or re-download it.") from None
+        raise ValueError(
+            f"{path}: malformed JSON ({e.msg} at line {e.lineno}, column {e.colno}); the {what} is "
+            "damaged (an interrupted write or a hand edit?): re-save or re-download it."
+        ) from None
     except UnicodeDecodeError:
-        raise ValueError(f"{path}: not a text file; the {what} should be JSON: re-save or re-download it.") from None
+        raise ValueError(
+            f"{path}: not a text file; the {what} should be JSON: re-save or re-download it."
+        ) from None
 
 
 def check_safetensors(path: Path, what: str) -> None:
@@ -33,8 +37,10 @@ def check_safetensors(path: Path, what: str) -> None:
             f.keys()
     except SafetensorError as e:
         size = Path(path).stat().st_size
-        raise ValueError(f"{path} ({size} bytes) is not a readable safetensors file ({e}); the {what} is truncated "
-                         "or corrupt (an interrupted copy or download?): re-save or re-download it.") from None
+        raise ValueError(
+            f"{path} ({size} bytes) is not a readable safetensors file ({e}); the {what} is truncated "
+            "or corrupt (an interrupted copy or download?): re-save or re-download it."
+        ) from None
 
 
 def looks_like_local_path(name: str) -> bool:
@@ -58,25 +64,33 @@ def check_checkpoint_dir(name: str | Path, need_config: bool = True) -> Path | N
         if looks_like_local_path(str(name)):
             raise FileNotFoundError(
                 f"No checkpoint directory {path}: it does not exist. Pass the `pretrained_model` folder of a "
-                "run (e.g. outputs/train/<run>/checkpoints/last/pretrained_model) or a Hub repo id 'user/model'.")
+                "run (e.g. outputs/train/<run>/checkpoints/last/pretrained_model) or a Hub repo id 'user/model'."
+            )
         return None
     if not path.is_dir():
-        raise ValueError(f"{path} is a file; pass the checkpoint directory that holds {CONFIG} and {WEIGHTS} "
-                         "(`.../checkpoints/<step>/pretrained_model`).")
+        raise ValueError(
+            f"{path} is a file; pass the checkpoint directory that holds {CONFIG} and {WEIGHTS} "
+            "(`.../checkpoints/<step>/pretrained_model`)."
+        )
     if need_config or (path / CONFIG).exists():
         if not (path / CONFIG).is_file():
-            raise FileNotFoundError(f"{path} has no {CONFIG}: not a LeRobot checkpoint directory (pass the "
-                                    "`pretrained_model` folder, not the run or `checkpoints` folder).")
+            raise FileNotFoundError(
+                f"{path} has no {CONFIG}: not a LeRobot checkpoint directory (pass the "
+                "`pretrained_model` folder, not the run or `checkpoints` folder)."
+            )
         config = read_json(path / CONFIG, "policy config")
         kind = config.get("type") if isinstance(config, dict) else None
         if kind != POLICY_TYPE:
             raise ValueError(
                 f"{path / CONFIG} describes a {kind!r} policy, not {POLICY_TYPE!r}: load it with LeRobot's "
                 f"factory (`lerobot.policies.factory.get_policy_class({kind!r}).from_pretrained`), or pass an "
-                "affordtraj checkpoint.")
+                "affordtraj checkpoint."
+            )
     if not (path / WEIGHTS).is_file():
-        raise FileNotFoundError(f"{path} has no {WEIGHTS}: the checkpoint is incomplete (copy the whole "
-                                "`pretrained_model` folder).")
+        raise FileNotFoundError(
+            f"{path} has no {WEIGHTS}: the checkpoint is incomplete (copy the whole "
+            "`pretrained_model` folder)."
+        )
     for file in sorted(path.glob("*.safetensors")):
         check_safetensors(file, "policy weights" if file.name == WEIGHTS else "processor state")
     for file in sorted(path.glob("policy_*processor*.json")):

@@ -92,6 +92,16 @@ CONDITIONING_MODES: dict[str, ConditioningSpec] = {
     # AffordTrajDP: anchor contact point c and its propagation tau through the predicted poses.
     "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance", OBS_CONTACT_POINT),
 }
+#: The paper's name of each conditioning (tables, model cards).
+METHOD_NAMES = {
+    "dp3": "DP3",
+    "center": "+Center",
+    "contact": "+Contact",
+    "traj": "+Traj",
+    "spot": "SPOT",
+    "afforddp": "AffordDP",
+    "full": "AffordTrajDP",
+}
 
 
 @PreTrainedConfig.register_subclass(POLICY_TYPE)
@@ -359,7 +369,9 @@ class AffordTrajConfig(PreTrainedConfig):
                 f"`conditioning` must be one of {sorted(CONDITIONING_MODES)}, got {self.conditioning!r}."
             )
         if self.prediction_type not in ("epsilon", "sample"):
-            raise ValueError(f"`prediction_type` must be 'epsilon' or 'sample', got {self.prediction_type!r}.")
+            raise ValueError(
+                f"`prediction_type` must be 'epsilon' or 'sample', got {self.prediction_type!r}."
+            )
         # The U-Net halves the sequence once per stage but the last (len(down_dims) - 1 times).
         factor = 2 ** (len(self.down_dims) - 1)
         if self.horizon % factor != 0:
@@ -390,7 +402,9 @@ class AffordTrajConfig(PreTrainedConfig):
         if self.conditioning_spec.has_pose_model:
             if self.n_obs_steps < 2:
                 raise ValueError("conditioning with a trajectory needs n_obs_steps >= 2 (the pose history).")
-            if self.pose_denoiser == "unet" and self.affordance_horizon % (2 ** (len(self.pose_down_dims) - 1)):
+            if self.pose_denoiser == "unet" and self.affordance_horizon % (
+                2 ** (len(self.pose_down_dims) - 1)
+            ):
                 raise ValueError(
                     f"`affordance_horizon` ({self.affordance_horizon}) must be a multiple of "
                     f"2 ** (len(pose_down_dims) - 1) = {2 ** (len(self.pose_down_dims) - 1)}."
@@ -398,16 +412,26 @@ class AffordTrajConfig(PreTrainedConfig):
         if self.pose_loss_repeats < 1 or self.pose_scale_fit_batches < 1:
             raise ValueError("`pose_loss_repeats` and `pose_scale_fit_batches` must be >= 1.")
         if self.pose_initial_noise not in ("zero", "seeded"):
-            raise ValueError(f"`pose_initial_noise` must be 'zero' or 'seeded', got {self.pose_initial_noise!r}.")
-        if not 0 <= self.pose_history_noise_prob <= 1 or self.pose_history_noise_mm < 0 or self.pose_history_noise_deg < 0:
+            raise ValueError(
+                f"`pose_initial_noise` must be 'zero' or 'seeded', got {self.pose_initial_noise!r}."
+            )
+        if (
+            not 0 <= self.pose_history_noise_prob <= 1
+            or self.pose_history_noise_mm < 0
+            or self.pose_history_noise_deg < 0
+        ):
             raise ValueError("`pose_history_noise_prob` must be in [0, 1] and the noise stds >= 0.")
         if self.pose_rotation_reference not in POSE_ROTATION_REFERENCES:
-            raise ValueError(f"`pose_rotation_reference` must be one of {POSE_ROTATION_REFERENCES}, "
-                             f"got {self.pose_rotation_reference!r}.")
+            raise ValueError(
+                f"`pose_rotation_reference` must be one of {POSE_ROTATION_REFERENCES}, "
+                f"got {self.pose_rotation_reference!r}."
+            )
         if self.pose_denoiser not in POSE_DENOISERS:
             raise ValueError(f"`pose_denoiser` must be one of {POSE_DENOISERS}, got {self.pose_denoiser!r}.")
         if self.drop_n_last_frames is None:
-            self.drop_n_last_frames = 0 if self.conditioning_spec.has_pose_model else self.action_drop_n_last_frames
+            self.drop_n_last_frames = (
+                0 if self.conditioning_spec.has_pose_model else self.action_drop_n_last_frames
+            )
         if self.drop_n_last_frames < 0 or self.action_drop_n_last_frames < 0:
             raise ValueError("`drop_n_last_frames` and `action_drop_n_last_frames` must be >= 0.")
         # The action-loss mask and the pose model's future mask read `action_is_pad` at these positions.
@@ -420,19 +444,42 @@ class AffordTrajConfig(PreTrainedConfig):
                 f"`horizon` ({self.horizon}) must be at least n_obs_steps + action_drop_n_last_frames (when the "
                 f"sampler keeps those frames) and n_obs_steps + affordance_horizon (pose model): {needed}."
             )
-        for name in ("trajectory_d_model", "trajectory_num_layers", "trajectory_num_heads", "trajectory_ff_dim"):
+        for name in (
+            "trajectory_d_model",
+            "trajectory_num_layers",
+            "trajectory_num_heads",
+            "trajectory_ff_dim",
+        ):
             if getattr(self, name) < 1:
                 raise ValueError(f"`{name}` must be >= 1, got {getattr(self, name)}.")
         if self.anchor_image_encoder not in IMAGE_ENCODERS:
-            raise ValueError(f"`anchor_image_encoder` must be one of {IMAGE_ENCODERS}, got {self.anchor_image_encoder!r}.")
+            raise ValueError(
+                f"`anchor_image_encoder` must be one of {IMAGE_ENCODERS}, got {self.anchor_image_encoder!r}."
+            )
         if self.anchor_matcher not in MATCHERS:
             raise ValueError(f"`anchor_matcher` must be one of {MATCHERS}, got {self.anchor_matcher!r}.")
         if self.anchor_image_encoder == "clip" and not self.anchor_image_encoder_path:
-            raise ValueError("`anchor_image_encoder='clip'` needs `anchor_image_encoder_path` (a local CLIP directory).")
-        if self.anchor_mode == "perception" and self.anchor_matcher == "dinov2" and not self.anchor_matcher_path:
-            raise ValueError("`anchor_matcher='dinov2'` needs `anchor_matcher_path` (a local DINOv2 directory).")
-        uses_anchor = OBS_CONTACT_POINT in (self.conditioning_spec.static_key, self.conditioning_spec.anchor_key)
-        if uses_anchor and self.affordance_memory_path and self.anchor_mode == "perception" and not self.anchor_camera:
+            raise ValueError(
+                "`anchor_image_encoder='clip'` needs `anchor_image_encoder_path` (a local CLIP directory)."
+            )
+        if (
+            self.anchor_mode == "perception"
+            and self.anchor_matcher == "dinov2"
+            and not self.anchor_matcher_path
+        ):
+            raise ValueError(
+                "`anchor_matcher='dinov2'` needs `anchor_matcher_path` (a local DINOv2 directory)."
+            )
+        uses_anchor = OBS_CONTACT_POINT in (
+            self.conditioning_spec.static_key,
+            self.conditioning_spec.anchor_key,
+        )
+        if (
+            uses_anchor
+            and self.affordance_memory_path
+            and self.anchor_mode == "perception"
+            and not self.anchor_camera
+        ):
             raise ValueError(
                 "an affordance memory in anchor_mode='perception' needs `anchor_camera` (the RGB-D camera whose "
                 "view is matched against the memory), e.g. --policy.anchor_camera=base_camera; or use "
@@ -531,4 +578,6 @@ class AffordTrajConfig(PreTrainedConfig):
 
 
 def _fmt_shape(shape: tuple) -> str:
-    return "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    return (
+        "(" + ", ".join("N" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    )

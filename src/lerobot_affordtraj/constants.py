@@ -17,7 +17,7 @@ POLICY_TYPE = "affordtraj"
 #: (N, 6) fused, cropped, farthest-point-sampled point cloud, [x y z r g b].
 OBS_POINTCLOUD = "observation.pointcloud"
 #: (S,) proprioception (joint positions, TCP pose, ... task dependent).
-OBS_STATE = OBS_STATE
+OBS_STATE = OBS_STATE  # noqa: PLW0127  (LeRobot's key, re-exported with its doc comment)
 #: (3,) static anchor contact point c on the target object, point-cloud frame (+Contact, full).
 OBS_CONTACT_POINT = "observation.contact_point"
 #: (3,) centre of the target object, point-cloud frame (+Center baseline).
@@ -41,7 +41,7 @@ OBS_TARGET_POSE = "observation.target_pose"
 #: preprocessor see episode starts (`lerobot-eval` never resets processors).
 OBS_EPISODE_STEP = "observation.episode_step"
 
-ACTION = ACTION
+ACTION = ACTION  # noqa: PLW0127  (LeRobot's key, re-exported with its doc comment)
 
 #: Retrieval image encoders (`affordance.image_encoders.make_image_encoder`).
 IMAGE_ENCODERS = ("color_shape", "clip")

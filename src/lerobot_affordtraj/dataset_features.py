@@ -1,7 +1,6 @@
 """The LeRobotDataset features of an affordtraj dataset and of its memory dataset, defined once for every
 converter (ManiSkill demos, real-arm enrichment)."""
 
-
 from .constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
@@ -20,7 +19,9 @@ from .constants import (
 XYZ = ["x", "y", "z"]
 
 
-def affordtraj_features(num_points: int, state_names: list[str], action_names: list[str], horizon: int) -> dict:
+def affordtraj_features(
+    num_points: int, state_names: list[str], action_names: list[str], horizon: int
+) -> dict:
     """Point cloud (N, 6), state, object / target pose, object centre, contact point, the H future poses and
     contact points, action."""
     return {

@@ -25,7 +25,13 @@ import torch
 logger = logging.getLogger(__name__)
 
 ENV_VAR = "AFFORDTRAJ_FAST_DATASET"
-NUMERIC = {"float32": np.float32, "float64": np.float64, "int64": np.int64, "int32": np.int32, "bool": np.bool_}
+NUMERIC = {
+    "float32": np.float32,
+    "float64": np.float64,
+    "int64": np.int64,
+    "int32": np.int32,
+    "bool": np.bool_,
+}
 _original = None
 
 
@@ -37,7 +43,11 @@ def _column_array(column, n: int, shape, dtype) -> np.ndarray:
     while True:
         if isinstance(arr, pa.ExtensionArray):
             arr = arr.storage
-        elif pa.types.is_list(arr.type) or pa.types.is_large_list(arr.type) or pa.types.is_fixed_size_list(arr.type):
+        elif (
+            pa.types.is_list(arr.type)
+            or pa.types.is_large_list(arr.type)
+            or pa.types.is_fixed_size_list(arr.type)
+        ):
             arr = arr.flatten()
         else:
             break
@@ -53,7 +63,11 @@ def _fast_query_hf_dataset(self, query_indices: dict[str, list[int]]) -> dict:
     for key, q_idx in query_indices.items():
         if key in self._meta.video_keys:
             continue
-        rel = q_idx if self._absolute_to_relative_idx is None else [self._absolute_to_relative_idx[i] for i in q_idx]
+        rel = (
+            q_idx
+            if self._absolute_to_relative_idx is None
+            else [self._absolute_to_relative_idx[i] for i in q_idx]
+        )
         (fast if features.get(key, {}).get("dtype") in NUMERIC else slow)[key] = rel
     result = _original(self, {k: query_indices[k] for k in slow}) if slow else {}
     if not fast:

@@ -16,16 +16,21 @@ DISTRIBUTION = "lerobot_policy_affordtraj"
 PAPER_TITLE = "AffordTrajDP: Dynamic Affordance-Guided Visuomotor Policy Learning for Robotic Manipulation"
 PAPER_AUTHORS = "Gaoyuan Wu and Ziyu Shan and Haoyang Du and Yuyao Jiang and Ziwei Wang"
 
-#: What each `--policy.conditioning` adds to DP3 (the paper's method names are `benchmark.METHOD_NAMES`).
-CONDITIONING_SUMMARY = {"dp3": "no affordance input", "center": "the object centre",
-                        "contact": "the anchor contact point", "traj": "the object centre carried along predicted poses",
-                        "spot": "the predicted object-pose trajectory", "afforddp": "contact + replayed demo trajectory",
-                        "full": "anchor contact + dynamic affordance trajectory"}
+#: What each `--policy.conditioning` adds to DP3 (the paper's method names are `configuration_affordtraj.METHOD_NAMES`).
+CONDITIONING_SUMMARY = {
+    "dp3": "no affordance input",
+    "center": "the object centre",
+    "contact": "the anchor contact point",
+    "traj": "the object centre carried along predicted poses",
+    "spot": "the predicted object-pose trajectory",
+    "afforddp": "contact + replayed demo trajectory",
+    "full": "anchor contact + dynamic affordance trajectory",
+}
 
 
 def conditioning_name(conditioning: str) -> str:
     """e.g. "AffordTrajDP (anchor contact + dynamic affordance trajectory)"."""
-    from .benchmark import METHOD_NAMES
+    from .configuration_affordtraj import METHOD_NAMES
 
     summary = CONDITIONING_SUMMARY.get(conditioning)
     name = METHOD_NAMES.get(conditioning, conditioning)
@@ -106,20 +111,30 @@ def _features(features: dict | None) -> str:
 
 def _results_markdown(results: list[dict] | None) -> str:
     if not results:
-        return ("Not measured when this card was written. Evaluate with the `lerobot-eval` command above; the "
-                "project's benchmark (`affordtraj-benchmark`) records success with a 95 % Wilson interval and "
-                "its seeds.")
+        return (
+            "Not measured when this card was written. Evaluate with the `lerobot-eval` command above; the "
+            "project's benchmark (`affordtraj-benchmark`) records success with a 95 % Wilson interval and "
+            "its seeds."
+        )
     lines = ["| task | success | 95 % Wilson interval | evaluation seeds |", "|---|---|---|---|"]
     for r in results:
         lo, hi = r["wilson95"]
-        lines.append(f"| {r['task']} | {r['successes']}/{r['episodes']} = {100 * r['successes'] / r['episodes']:.0f} % "
-                     f"| {100 * lo:.1f}–{100 * hi:.1f} % | {r['eval_seeds'][0]}–{r['eval_seeds'][1]} |")
+        lines.append(
+            f"| {r['task']} | {r['successes']}/{r['episodes']} = {100 * r['successes'] / r['episodes']:.0f} % "
+            f"| {100 * lo:.1f}–{100 * hi:.1f} % | {r['eval_seeds'][0]}–{r['eval_seeds'][1]} |"
+        )
     return "\n".join(lines)
 
 
-def build_model_card(config, dataset_repo_id: str | None, license: str | None = None,
-                     tags: list[str] | None = None, train_cfg=None, results: list[dict] | None = None,
-                     env_task: str | None = None) -> ModelCard:
+def build_model_card(
+    config,
+    dataset_repo_id: str | None,
+    license: str | None = None,
+    tags: list[str] | None = None,
+    train_cfg=None,
+    results: list[dict] | None = None,
+    env_task: str | None = None,
+) -> ModelCard:
     """The card of a policy with `config` (an `AffordTrajConfig`).
 
     dataset_repo_id: the training dataset; train_cfg: LeRobot's `TrainPipelineConfig` when known (steps,
@@ -131,14 +146,27 @@ def build_model_card(config, dataset_repo_id: str | None, license: str | None = 
         license=license or "apache-2.0",
         library_name="lerobot",
         pipeline_tag="robotics",
-        tags=sorted(set(tags or []) | {"robotics", "lerobot", "affordtraj", "point-cloud", "diffusion-policy",
-                                       f"conditioning-{conditioning}"}),
+        tags=sorted(
+            set(tags or [])
+            | {
+                "robotics",
+                "lerobot",
+                "affordtraj",
+                "point-cloud",
+                "diffusion-policy",
+                f"conditioning-{conditioning}",
+            }
+        ),
         model_name="affordtraj",
         datasets=[dataset_repo_id] if dataset_repo_id else None,
     )
     training = []
     if train_cfg is not None:
-        training = [("steps", train_cfg.steps), ("batch size", train_cfg.batch_size), ("seed", train_cfg.seed)]
+        training = [
+            ("steps", train_cfg.steps),
+            ("batch size", train_cfg.batch_size),
+            ("seed", train_cfg.seed),
+        ]
     training.append(("plugin version", package_version()))
     env_task = env_task or (results[0]["task"] if results else None)
     repo_id = getattr(config, "repo_id", None) or "<repo_id or local checkpoint directory>"
@@ -147,8 +175,11 @@ def build_model_card(config, dataset_repo_id: str | None, license: str | None = 
         card_data,
         template_str=TEMPLATE,
         title=f"{name}: `affordtraj` policy" + (f" for {env_task}" if env_task else ""),
-        conditioning_sentence=(" without affordance conditioning (the DP3 baseline)." if conditioning == "dp3"
-                               else f", conditioned as {name}."),
+        conditioning_sentence=(
+            " without affordance conditioning (the DP3 baseline)."
+            if conditioning == "dp3"
+            else f", conditioned as {name}."
+        ),
         paper_title=PAPER_TITLE,
         paper_authors=PAPER_AUTHORS,
         distribution=DISTRIBUTION,

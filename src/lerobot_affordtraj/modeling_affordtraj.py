@@ -66,7 +66,7 @@ class AffordTrajPolicy(PreTrainedPolicy):
         self.config = config
         self.model = AffordTrajModel(config)
         if self.model.pose_model is not None and dataset_stats and OBS_POINTCLOUD in dataset_stats:
-            from .processor_affordtraj import AffordTrajGeometryNormalizerStep
+            from .processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
 
             geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features, dataset_stats)
             self.model.pose_model.metres_per_unit.fill_(float(geometry.xyz_centre_and_scale()[1]))
@@ -257,7 +257,9 @@ class AffordTrajModel(nn.Module):
                 n_groups=config.n_groups,
                 mlp_hidden_dim=config.pose_mlp_hidden_dim,
                 mlp_num_blocks=config.pose_mlp_num_blocks,
-                extra_cond_dim=(config.n_obs_steps * state_dim + POSE_DIM) if config.pose_condition_on_state else 0,
+                extra_cond_dim=(config.n_obs_steps * state_dim + POSE_DIM)
+                if config.pose_condition_on_state
+                else 0,
                 num_train_timesteps=config.num_train_timesteps,
                 num_inference_steps=config.pose_num_inference_steps,
                 beta_schedule=config.beta_schedule,
@@ -356,9 +358,15 @@ class AffordTrajModel(nn.Module):
         if self.config.pose_initial_noise == "zero":
             noise = torch.zeros(shape)
         else:
-            noise = torch.randn(shape, generator=torch.Generator(device="cpu").manual_seed(self.config.pose_noise_seed))
-        sample = self.pose_model.sample(history, noise=noise, extra_cond=self.pose_extra_condition(batch),
-                                        noisy_history=self.config.pose_tracked_history)
+            noise = torch.randn(
+                shape, generator=torch.Generator(device="cpu").manual_seed(self.config.pose_noise_seed)
+            )
+        sample = self.pose_model.sample(
+            history,
+            noise=noise,
+            extra_cond=self.pose_extra_condition(batch),
+            noisy_history=self.config.pose_tracked_history,
+        )
         return pose_compose(frame.unsqueeze(1), sample)
 
     def future_poses(self, batch: dict[str, Tensor]) -> Tensor:
@@ -396,7 +404,9 @@ class AffordTrajModel(nn.Module):
         action_dim = self.config.action_feature.shape[0]
         shape = (global_cond.shape[0], self.config.horizon, action_dim)
         if noise is None:
-            sample = torch.randn(shape, device=global_cond.device, dtype=global_cond.dtype, generator=generator)
+            sample = torch.randn(
+                shape, device=global_cond.device, dtype=global_cond.dtype, generator=generator
+            )
         else:
             if tuple(noise.shape) != shape:
                 raise ValueError(f"`noise` has shape {tuple(noise.shape)}, expected {shape}.")
@@ -457,7 +467,10 @@ class AffordTrajModel(nn.Module):
         frame, history = self.pose_history(batch)
         future = pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE_TRAJECTORY][:, -1])
         pose_loss = self.pose_model.compute_loss(
-            history, future, future_mask=self.future_pose_mask(batch), extra_cond=self.pose_extra_condition(batch),
+            history,
+            future,
+            future_mask=self.future_pose_mask(batch),
+            extra_cond=self.pose_extra_condition(batch),
             repeats=self.config.pose_loss_repeats,
         )
         info["pose_loss"] = pose_loss.item()
@@ -491,5 +504,7 @@ class AffordTrajModel(nn.Module):
 
 def _is_pad(batch: dict[str, Tensor], why: str) -> Tensor:
     if "action_is_pad" not in batch:
-        raise ValueError(f"{why} needs 'action_is_pad' in the batch (LeRobotDataset adds it with delta timestamps).")
+        raise ValueError(
+            f"{why} needs 'action_is_pad' in the batch (LeRobotDataset adds it with delta timestamps)."
+        )
     return batch["action_is_pad"]

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .benchmark import wilson_interval
+from .stats import wilson_interval
 
 
 def pyplot():
@@ -44,9 +44,13 @@ def loss_curve(ax, losses: Sequence[tuple[int, float]], label: str = "training l
     ax.grid(alpha=0.3, which="both")
 
 
-def success_bars(ax, groups: Sequence[str], series: dict[str, Sequence[tuple[int, int] | None]],
-                 reference: dict[str, Sequence[float | None]] | None = None,
-                 reference_label: str = "paper") -> None:
+def success_bars(
+    ax,
+    groups: Sequence[str],
+    series: dict[str, Sequence[tuple[int, int] | None]],
+    reference: dict[str, Sequence[float | None]] | None = None,
+    reference_label: str = "paper",
+) -> None:
     """Grouped bars of success rate (%) with 95 % Wilson whiskers.
 
     groups: x tick labels (e.g. tasks). series: {legend name: per group (successes, episodes) or None}.
@@ -72,8 +76,13 @@ def success_bars(ax, groups: Sequence[str], series: dict[str, Sequence[tuple[int
         ax.bar(xs, rate, width, yerr=[lo_err, hi_err], capsize=3, label=name)
         ref = (reference or {}).get(name)
         if ref is not None:
-            ax.plot(xs, [np.nan if v is None else v for v in ref], "kD", markersize=4,
-                    label=None if labelled else reference_label)
+            ax.plot(
+                xs,
+                [np.nan if v is None else v for v in ref],
+                "kD",
+                markersize=4,
+                label=None if labelled else reference_label,
+            )
             labelled = True
     ax.set_xticks(x, list(groups))
     ax.set_ylabel("success rate (%)")
@@ -84,8 +93,11 @@ def success_bars(ax, groups: Sequence[str], series: dict[str, Sequence[tuple[int
 def per_seed_strip(ax, seeds: Sequence[int], successes: Sequence[bool]) -> None:
     """One cell per evaluation episode, green = success, red = failure, labelled by its env seed."""
     colours = np.array([[[0.16, 0.67, 0.16] if ok else [0.80, 0.16, 0.16] for ok in successes]])
-    ax.imshow(colours if len(successes) else np.ones((1, 1, 3)), aspect="auto",
-              extent=(-0.5, len(successes) - 0.5, 0, 1))
+    ax.imshow(
+        colours if len(successes) else np.ones((1, 1, 3)),
+        aspect="auto",
+        extent=(-0.5, len(successes) - 0.5, 0, 1),
+    )
     ax.set_yticks([])
     step = max(1, len(seeds) // 10)
     ax.set_xticks(range(0, len(seeds), step), [str(s) for s in list(seeds)[::step]], fontsize=7, rotation=45)

@@ -53,28 +53,40 @@ def read_episodes(dataset, episodes: list[int] | None = None) -> list[EpisodePos
     """The pose, target-frame and state columns of a LeRobotDataset, split by episode."""
     for key in (OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_STATE):
         if key not in dataset.meta.features:
-            raise ValueError(f"the dataset at {dataset.root} has no '{key}' feature; pose evaluation needs "
-                             f"object poses, target frames and the state (an affordtraj dataset).")
+            raise ValueError(
+                f"the dataset at {dataset.root} has no '{key}' feature; pose evaluation needs "
+                f"object poses, target frames and the state (an affordtraj dataset)."
+            )
     table = dataset.hf_dataset.with_format(None)
-    columns = {key: np.asarray(table[key], dtype=np.float64) for key in (OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_STATE)}
+    columns = {
+        key: np.asarray(table[key], dtype=np.float64) for key in (OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_STATE)
+    }
     episode_index = np.asarray(table["episode_index"])
     chosen = sorted(set(episode_index.tolist())) if episodes is None else list(episodes)
     out = []
     for ep in chosen:
         rows = np.flatnonzero(episode_index == ep)
         if rows.size == 0:
-            raise ValueError(f"episode {ep} is not in the dataset at {dataset.root} "
-                             f"(it has episodes {sorted(set(episode_index.tolist()))[:5]}...).")
-        out.append(EpisodePoses(int(ep), *(columns[k][rows] for k in (OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_STATE))))
+            raise ValueError(
+                f"episode {ep} is not in the dataset at {dataset.root} "
+                f"(it has episodes {sorted(set(episode_index.tolist()))[:5]}...)."
+            )
+        out.append(
+            EpisodePoses(int(ep), *(columns[k][rows] for k in (OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_STATE)))
+        )
     return out
 
 
-def perturb_history(poses: np.ndarray, noise_mm: float, noise_deg: float, generator: torch.Generator) -> np.ndarray:
+def perturb_history(
+    poses: np.ndarray, noise_mm: float, noise_deg: float, generator: torch.Generator
+) -> np.ndarray:
     """Tracker-like noise on (T, 7) poses in metres (`se3.perturb_poses`: per-axis translation std
     `noise_mm`, rotation of std `noise_deg` about a random axis), independent per frame."""
     if noise_mm == 0 and noise_deg == 0:
         return poses
-    return perturb_poses(torch.as_tensor(poses, dtype=torch.float64), noise_mm / 1000.0, noise_deg, generator).numpy()
+    return perturb_poses(
+        torch.as_tensor(poses, dtype=torch.float64), noise_mm / 1000.0, noise_deg, generator
+    ).numpy()
 
 
 def onset_frame(object_pose: np.ndarray, moving_mm: float) -> int | None:
@@ -115,7 +127,7 @@ def episode_errors(
     seen = gt if observed_pose is None else observed_pose
     n = len(gt)
     idx = np.stack([np.maximum(np.arange(n) - 1, 0), np.arange(n)], axis=1)  # (T, 2) history frames
-    as_t = lambda a: torch.as_tensor(a[idx], dtype=torch.float64)  # noqa: E731
+    as_t = lambda a: torch.as_tensor(a[idx], dtype=torch.float64)
     history = as_t(seen)
     predictions = {
         "model": predict_model(history, as_t(episode.target_pose), as_t(episode.state)),
@@ -145,7 +157,9 @@ def _frame_mask(e: EpisodeErrors, frame_set: str) -> np.ndarray:
     return {"all": np.ones_like(e.moving), "moving": e.moving, "onset": e.onset}[frame_set]
 
 
-def _bootstrap(sums: np.ndarray, counts: np.ndarray, rng: np.random.Generator, n_boot: int) -> tuple[float, float]:
+def _bootstrap(
+    sums: np.ndarray, counts: np.ndarray, rng: np.random.Generator, n_boot: int
+) -> tuple[float, float]:
     """95 % percentile interval of sum/count over episodes resampled with replacement."""
     if len(sums) < 2:
         return float("nan"), float("nan")
@@ -173,8 +187,10 @@ def summarize(errors: list[EpisodeErrors], horizon: int, n_boot: int = 2000, see
                 cell: dict = {}
                 masks = [(_frame_mask(e, frame_set) & e.valid[:, k]) for e in errors]
                 counts = np.array([m.sum() for m in masks], dtype=float)
-                values = {p: [getattr(e, attr)[p][m, k] for e, m in zip(errors, masks, strict=True)]
-                          for p in PREDICTORS}
+                values = {
+                    p: [getattr(e, attr)[p][m, k] for e, m in zip(errors, masks, strict=True)]
+                    for p in PREDICTORS
+                }
                 for p in PREDICTORS:
                     sums = np.array([v.sum() for v in values[p]])
                     mean = float(sums.sum() / counts.sum()) if counts.sum() else float("nan")

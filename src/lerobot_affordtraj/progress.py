@@ -55,13 +55,17 @@ def configure_log_level_from_env() -> None:
     name = os.environ.get(LOG_LEVEL_ENV_VAR, "").strip().upper()
     if not name:
         return
-    level = logging.getLevelName(name)
-    if not isinstance(level, int):
-        raise ValueError(f"{LOG_LEVEL_ENV_VAR}={name!r} is no logging level: use DEBUG, INFO, WARNING or ERROR.")
+    level = logging.getLevelNamesMapping().get(name)
+    if level is None:
+        raise ValueError(
+            f"{LOG_LEVEL_ENV_VAR}={name!r} is no logging level: use DEBUG, INFO, WARNING or ERROR."
+        )
     package = logging.getLogger("lerobot_affordtraj")
     if not any(getattr(h, "_affordtraj", False) for h in package.handlers):
         handler = logging.StreamHandler()
-        handler.setFormatter(logging.Formatter("%(levelname)s %(asctime)s %(name)s %(message)s", "%Y-%m-%d %H:%M:%S"))
+        handler.setFormatter(
+            logging.Formatter("%(levelname)s %(asctime)s %(name)s %(message)s", "%Y-%m-%d %H:%M:%S")
+        )
         handler._affordtraj = True
         package.addHandler(handler)
     package.setLevel(level)

@@ -184,8 +184,12 @@ class SyntheticScene:
         xyz = np.concatenate([ee[None].astype(np.float32), xyz])
         colours = np.concatenate([[[40, 200, 40]], rgb.reshape(-1, 3)]).astype(np.uint8)
         cloud = prepare_point_cloud(
-            xyz, colours, num_points, valid_mask=np.append(True, valid),
-            workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX,
+            xyz,
+            colours,
+            num_points,
+            valid_mask=np.append(True, valid),
+            workspace_min=WORKSPACE_MIN,
+            workspace_max=WORKSPACE_MAX,
         )
         gripper = float(np.linalg.norm(self.contact(t) - ee) < MAX_STEP)
         out = {
@@ -243,7 +247,11 @@ def synthetic_features(num_points: int, horizon: int, camera: bool = False) -> d
 
 
 def synthetic_episode(
-    rng: np.random.Generator, length: int, num_points: int, horizon: int, camera: bool = False,
+    rng: np.random.Generator,
+    length: int,
+    num_points: int,
+    horizon: int,
+    camera: bool = False,
     motion_onset: int | None = None,
 ) -> list[dict]:
     """Frames (dicts of feature arrays, without "task") of one demonstrated synthetic episode."""
@@ -292,9 +300,14 @@ def make_synthetic_dataset(
 
     root = Path(root)
     if root.exists():
-        raise FileExistsError(f"{root} exists; make_synthetic_dataset never writes into an existing directory.")
+        raise FileExistsError(
+            f"{root} exists; make_synthetic_dataset never writes into an existing directory."
+        )
     dataset = LeRobotDataset.create(
-        repo_id=repo_id, fps=fps, features=synthetic_features(num_points, horizon, camera), root=root,
+        repo_id=repo_id,
+        fps=fps,
+        features=synthetic_features(num_points, horizon, camera),
+        root=root,
         use_videos=False,
     )
     for i in range(num_episodes):

@@ -14,8 +14,14 @@ PANEL = 360
 MARGIN = 24
 
 
-def _panel(points_2d: np.ndarray, colours: np.ndarray, lo: np.ndarray, hi: np.ndarray, title: str,
-           overlays: list[tuple[np.ndarray, tuple[int, int, int], str]]) -> np.ndarray:
+def _panel(
+    points_2d: np.ndarray,
+    colours: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    title: str,
+    overlays: list[tuple[np.ndarray, tuple[int, int, int], str]],
+) -> np.ndarray:
     img = np.full((PANEL, PANEL, 3), 255, np.uint8)
     scale = (PANEL - 2 * MARGIN) / max(float((hi - lo).max()), 1e-6)
 
@@ -51,7 +57,11 @@ def draw_affordance(
     """
     cloud = np.asarray(cloud, np.float32)
     xyz = cloud[:, :3]
-    rgb = (np.clip(cloud[:, 3:6], 0, 1) * 255).astype(np.uint8) if cloud.shape[1] >= 6 else np.full((len(cloud), 3), 128)
+    rgb = (
+        (np.clip(cloud[:, 3:6], 0, 1) * 255).astype(np.uint8)
+        if cloud.shape[1] >= 6
+        else np.full((len(cloud), 3), 128)
+    )
     extra = [a.reshape(-1, 3) for a in (contact, trajectory, reference_trajectory) if a is not None]
     everything = np.concatenate([xyz, *extra]) if extra else xyz
     lo, hi = everything.min(0) - 0.01, everything.max(0) + 0.01
@@ -91,7 +101,9 @@ def write_video(frames: list[np.ndarray], path: str | Path, fps: int = 10) -> Pa
         stream = container.add_stream(codec, rate=fps)
         stream.width, stream.height, stream.pix_fmt = w - w % 2, h - h % 2, "yuv420p"
         for frame in frames:
-            video_frame = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame[: h - h % 2, : w - w % 2]), format="rgb24")
+            video_frame = av.VideoFrame.from_ndarray(
+                np.ascontiguousarray(frame[: h - h % 2, : w - w % 2]), format="rgb24"
+            )
             container.mux(stream.encode(video_frame))
         container.mux(stream.encode())
     return path

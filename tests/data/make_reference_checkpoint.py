@@ -30,35 +30,76 @@ IO_FILE = HERE / "reference_io.safetensors"
 BIN = Path(sys.executable).parent
 #: The tiny network of the unit tests, as lerobot-train flags.
 TINY_FLAGS = [
-    "--policy.preset=small", "--policy.down_dims=[16,32]", "--policy.diffusion_step_embed_dim=16",
-    "--policy.pointcloud_encoder_dims=[16,32]", "--policy.pointcloud_feature_dim=16",
-    "--policy.state_mlp_dims=[16,16]", "--policy.static_affordance_hidden_dim=32",
-    "--policy.static_affordance_feature_dim=16", "--policy.trajectory_d_model=16", "--policy.trajectory_ff_dim=32",
-    "--policy.pose_mlp_hidden_dim=32", "--policy.pose_mlp_num_blocks=1", "--policy.pose_step_embed_dim=16",
+    "--policy.preset=small",
+    "--policy.down_dims=[16,32]",
+    "--policy.diffusion_step_embed_dim=16",
+    "--policy.pointcloud_encoder_dims=[16,32]",
+    "--policy.pointcloud_feature_dim=16",
+    "--policy.state_mlp_dims=[16,16]",
+    "--policy.static_affordance_hidden_dim=32",
+    "--policy.static_affordance_feature_dim=16",
+    "--policy.trajectory_d_model=16",
+    "--policy.trajectory_ff_dim=32",
+    "--policy.pose_mlp_hidden_dim=32",
+    "--policy.pose_mlp_num_blocks=1",
+    "--policy.pose_step_embed_dim=16",
 ]
 #: The camera keys are read once, at the episode start: the file keeps frame 0's and every frame reuses them.
-CAMERA_KEYS = ("observation.images.top", "observation.top_depth", "observation.top_segmentation",
-               "observation.top_intrinsics", "observation.top_cam_to_world")
+CAMERA_KEYS = (
+    "observation.images.top",
+    "observation.top_depth",
+    "observation.top_segmentation",
+    "observation.top_intrinsics",
+    "observation.top_cam_to_world",
+)
 STEPS, SEED, EPISODE_SEED, FRAMES = 20, 1000, 4242, 10  # 10 frames: two action chunks (n_action_steps=8)
 
 
 def train(tmp: Path) -> Path:
     from lerobot_affordtraj.synthetic import SEG_BOX, make_synthetic_dataset
 
-    env = {**os.environ, "HF_HUB_OFFLINE": "1", "HF_DATASETS_OFFLINE": "1", "WANDB_MODE": "disabled",
-           "HF_HOME": str(tmp / "hf")}
-    data = make_synthetic_dataset(tmp / "data", repo_id="local/reference", num_episodes=3, episode_length=24,
-                                  num_points=64, camera=True)
+    env = {
+        **os.environ,
+        "HF_HUB_OFFLINE": "1",
+        "HF_DATASETS_OFFLINE": "1",
+        "WANDB_MODE": "disabled",
+        "HF_HOME": str(tmp / "hf"),
+    }
+    data = make_synthetic_dataset(
+        tmp / "data", repo_id="local/reference", num_episodes=3, episode_length=24, num_points=64, camera=True
+    )
     memory = tmp / "memory.safetensors"
-    subprocess.run([str(BIN / "affordtraj-build-memory"), f"--dataset.repo_id={data.repo_id}",
-                    f"--dataset.root={data.root}", "--camera=top", f"--target_segmentation_ids=[{SEG_BOX}]",
-                    f"--output={memory}"], env=env, check=True)
-    subprocess.run([str(BIN / "lerobot-train"), "--policy.type=affordtraj", *TINY_FLAGS,
-                    f"--dataset.repo_id={data.repo_id}", f"--dataset.root={data.root}",
-                    f"--policy.affordance_memory_path={memory}", "--policy.anchor_camera=top",
-                    f"--policy.anchor_target_segmentation_ids=[{SEG_BOX}]", f"--steps={STEPS}", "--batch_size=4",
-                    "--num_workers=0", f"--seed={SEED}", f"--output_dir={tmp / 'out'}"],
-                   env=env, check=True)
+    subprocess.run(
+        [
+            str(BIN / "affordtraj-build-memory"),
+            f"--dataset.repo_id={data.repo_id}",
+            f"--dataset.root={data.root}",
+            "--camera=top",
+            f"--target_segmentation_ids=[{SEG_BOX}]",
+            f"--output={memory}",
+        ],
+        env=env,
+        check=True,
+    )
+    subprocess.run(
+        [
+            str(BIN / "lerobot-train"),
+            "--policy.type=affordtraj",
+            *TINY_FLAGS,
+            f"--dataset.repo_id={data.repo_id}",
+            f"--dataset.root={data.root}",
+            f"--policy.affordance_memory_path={memory}",
+            "--policy.anchor_camera=top",
+            f"--policy.anchor_target_segmentation_ids=[{SEG_BOX}]",
+            f"--steps={STEPS}",
+            "--batch_size=4",
+            "--num_workers=0",
+            f"--seed={SEED}",
+            f"--output_dir={tmp / 'out'}",
+        ],
+        env=env,
+        check=True,
+    )
     return tmp / "out" / "checkpoints" / f"{STEPS:06d}" / "pretrained_model"
 
 
@@ -78,7 +119,10 @@ def record_io(checkpoint: Path) -> dict[str, torch.Tensor]:
     tensors: dict[str, torch.Tensor] = {}
     camera: dict[str, torch.Tensor] = {}
     for t in range(FRAMES):
-        raw = {k: (v[None] if not isinstance(v, dict) else {c: i[None] for c, i in v.items()}) for k, v in obs.items()}
+        raw = {
+            k: (v[None] if not isinstance(v, dict) else {c: i[None] for c, i in v.items()})
+            for k, v in obs.items()
+        }
         observation = preprocess_observation(raw)
         camera = camera or {k: observation[k] for k in CAMERA_KEYS}
         observation.update(camera)
@@ -106,7 +150,10 @@ def check() -> None:
         raise SystemExit(f"different tensors: {sorted(set(fresh) ^ set(committed))}")
     worst = max(float((fresh[k].double() - committed[k].double()).abs().max()) for k in committed)
     same = all(torch.equal(fresh[k], committed[k]) for k in committed)
-    print("bit-identical" if same else f"differs: max |w - w_committed| = {worst:.3e}", f"({len(committed)} tensors)")
+    print(
+        "bit-identical" if same else f"differs: max |w - w_committed| = {worst:.3e}",
+        f"({len(committed)} tensors)",
+    )
 
 
 def main() -> None:
@@ -122,9 +169,15 @@ def main() -> None:
         shutil.copytree(checkpoint, OUT)
     (OUT / "train_config.json").unlink(missing_ok=True)  # machine-specific paths; not needed to load
     tensors = record_io(OUT)
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True).stdout.strip()
-    meta = {"frames": str(FRAMES), "task": SyntheticReachEnv().task_description, "seed": str(EPISODE_SEED),
-            "made_at_commit": commit}
+    commit = subprocess.run(
+        ["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+    meta = {
+        "frames": str(FRAMES),
+        "task": SyntheticReachEnv().task_description,
+        "seed": str(EPISODE_SEED),
+        "made_at_commit": commit,
+    }
     save_file(tensors, IO_FILE, metadata=meta)
     size = sum(p.stat().st_size for p in OUT.iterdir()) + IO_FILE.stat().st_size
     print(json.dumps({**meta, "files": sorted(p.name for p in OUT.iterdir()), "bytes": size}))

@@ -22,11 +22,28 @@ TASK = "pick up the box"
 def camera_record(scene: SyntheticScene) -> dict:
     cam = scene.camera
     k = cam.intrinsics
-    intr = {"width": cam.width, "height": cam.height, "fx": float(k[0, 0]), "fy": float(k[1, 1]),
-            "ppx": float(k[0, 2]), "ppy": float(k[1, 2]), "model": "none", "coeffs": [0.0] * 5}
-    return {"camera_type": "affordtraj_realsense", "serial_number": "synthetic", "width": cam.width,
-            "height": cam.height, "intrinsics": intr, "depth_intrinsics": intr, "depth_aligned_to_color": True,
-            "depth_scale_m": 0.001, "depth_unit": "mm", "extrinsics": cam.cam_to_world.tolist()}
+    intr = {
+        "width": cam.width,
+        "height": cam.height,
+        "fx": float(k[0, 0]),
+        "fy": float(k[1, 1]),
+        "ppx": float(k[0, 2]),
+        "ppy": float(k[1, 2]),
+        "model": "none",
+        "coeffs": [0.0] * 5,
+    }
+    return {
+        "camera_type": "affordtraj_realsense",
+        "serial_number": "synthetic",
+        "width": cam.width,
+        "height": cam.height,
+        "intrinsics": intr,
+        "depth_intrinsics": intr,
+        "depth_aligned_to_color": True,
+        "depth_scale_m": 0.001,
+        "depth_unit": "mm",
+        "extrinsics": cam.cam_to_world.tolist(),
+    }
 
 
 def recorded_episode(scene: SyntheticScene, steps: int):
@@ -41,12 +58,19 @@ def recorded_episode(scene: SyntheticScene, steps: int):
         step = np.clip(scene.contact(t + 1) - ee, -MAX_STEP, MAX_STEP)
         action = np.concatenate([joints + np.append(step, [0, 0, 0]), [closed]]).astype(np.float32)
         depth_mm = np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16)[..., None]
-        yield {"observation.state": state, "observation.images.top": rgb, "observation.images.top_depth": depth_mm,
-               "action": action, "task": TASK}
+        yield {
+            "observation.state": state,
+            "observation.images.top": rgb,
+            "observation.images.top_depth": depth_mm,
+            "action": action,
+            "task": TASK,
+        }
         ee = ee + step
 
 
-def make_recorded_dataset(root: Path, episodes: int = 2, steps: int = 16, seed: int = 0, repo_id="local/recorded"):
+def make_recorded_dataset(
+    root: Path, episodes: int = 2, steps: int = 16, seed: int = 0, repo_id="local/recorded"
+):
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.utils.feature_utils import hw_to_dataset_features
 
@@ -55,7 +79,10 @@ def make_recorded_dataset(root: Path, episodes: int = 2, steps: int = 16, seed: 
     for s in scenes:  # start the TCP near the box so it is reached within `steps`
         s.ee0 = s.contact(0) + np.array([0.06, -0.04, 0.12])
     cam = scenes[0].camera
-    hw = {name: float for name in OBS_NAMES} | {CAMERA: (cam.height, cam.width, 3), f"{CAMERA}_depth": (cam.height, cam.width, 1)}
+    hw = {name: float for name in OBS_NAMES} | {
+        CAMERA: (cam.height, cam.width, 3),
+        f"{CAMERA}_depth": (cam.height, cam.width, 1),
+    }
     features = hw_to_dataset_features(hw, "observation", use_video=True)
     features.update(hw_to_dataset_features({name: float for name in ACTION_NAMES}, "action"))
     ds = LeRobotDataset.create(repo_id, fps=10, features=features, root=root, use_videos=True)

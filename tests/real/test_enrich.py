@@ -22,10 +22,11 @@ pytest.importorskip("open3d")
 
 
 def settings(prompt="largest"):
-    from lerobot_affordtraj.real.enrich import PerceptionSettings
+    from lerobot_affordtraj.perception.rgbd_perception import PerceptionSettings
 
-    return PerceptionSettings(camera=CAMERA, prompt=prompt, num_points=256,
-                              workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX)
+    return PerceptionSettings(
+        camera=CAMERA, prompt=prompt, num_points=256, workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX
+    )
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +76,9 @@ def test_enriched_dataset_labels_match_the_scene(enriched):
     # depth kept as LeRobot stores depth (mm depth map), the recorded first frame's depth to the millimetre
     assert memory.meta.features[keys.image_depth]["info"]["depth_unit"] == "mm"
     recorded = LeRobotDataset("local/recorded", root=tmp / "rec")
-    np.testing.assert_allclose(memory[0][keys.image_depth].numpy(), recorded[0][keys.image_depth].numpy(), atol=1.0)
+    np.testing.assert_allclose(
+        memory[0][keys.image_depth].numpy(), recorded[0][keys.image_depth].numpy(), atol=1.0
+    )
 
 
 def test_rollout_step_reproduces_the_enrichment(enriched):
@@ -85,7 +88,10 @@ def test_rollout_step_reproduces_the_enrichment(enriched):
     from lerobot.policies.utils import prepare_observation_for_inference
     from lerobot.processor import DataProcessorPipeline
 
-    from lerobot_affordtraj.real.perception_step import AffordTrajRgbdPerceptionStep, load_perception_settings
+    from lerobot_affordtraj.processors.rgbd_perception_step import (
+        AffordTrajRgbdPerceptionStep,
+        load_perception_settings,
+    )
 
     tmp, _, _ = enriched
     step = AffordTrajRgbdPerceptionStep(settings=load_perception_settings(tmp / "aff"))

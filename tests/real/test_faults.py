@@ -130,9 +130,19 @@ def test_camera_frames_stop_mid_recording_a1(tmp_path, scene_files):
     server = FakeA1Server(runtime, str(short / "a1.sock"))
     try:
         robot = AffordTrajA1Config(
-            endpoint=server.endpoint, calibration_dir=tmp_path / "calibration", camera_records_root=str(root),
-            cameras={"front": RealSenseRGBDCameraConfig(playback_path=bag, calibration_path=calib, width=160,
-                                                        height=120, fps=10, read_timeout_ms=500)},
+            endpoint=server.endpoint,
+            calibration_dir=tmp_path / "calibration",
+            camera_records_root=str(root),
+            cameras={
+                "front": RealSenseRGBDCameraConfig(
+                    playback_path=bag,
+                    calibration_path=calib,
+                    width=160,
+                    height=120,
+                    fps=10,
+                    read_timeout_ms=500,
+                )
+            },
         )
         cfg = record_config(None, bag, calib, root, teleop, robot=robot, repo_id="local/a1_rec")
         info = run_record(cfg, TimeoutError)
@@ -161,7 +171,10 @@ def test_rtde_connection_drop_mid_episode(tmp_path, scene_files, caplog):
     assert "The arm was stopped" in message
     # The follower's own servoStop at the fault (logged right after it), before LeRobot disconnects
     fault = next(r for r in caplog.records if "stopped the arm" in r.getMessage())
-    assert any(fault.created - 0.5 <= t <= fault.created for t in rig.stop_times), (fault.created, rig.stop_times)
+    assert any(fault.created - 0.5 <= t <= fault.created for t in rig.stop_times), (
+        fault.created,
+        rig.stop_times,
+    )
     assert all(t < fault.created for t in rig.servo_times)  # nothing was commanded after the fault
     (control,) = rig.controls
     assert_stopped_on_disconnect(control)
@@ -184,11 +197,14 @@ def test_ctrl_c_during_record(tmp_path, scene_files, python_sigint):
     bag, calib, teleop = scene_files
     root = tmp_path / "rec"
     with UR7eRig() as rig, watch_episodes() as watch:
-        rig.on_servo_j = ctrl_c = at_servo_j(watch, episode=1, count=3,
-                                             action=lambda: os.kill(os.getpid(), signal.SIGINT))
+        rig.on_servo_j = ctrl_c = at_servo_j(
+            watch, episode=1, count=3, action=lambda: os.kill(os.getpid(), signal.SIGINT)
+        )
         info = run_record(record_config(rig, bag, calib, root, teleop), KeyboardInterrupt)
     assert ctrl_c.fired
-    assert ("driver.py", "servo_j") in [(Path(str(e.path)).name, e.name) for e in info.traceback]  # mid-servoJ
+    assert ("driver.py", "servo_j") in [
+        (Path(str(e.path)).name, e.name) for e in info.traceback
+    ]  # mid-servoJ
     assert rig.stop_times and rig.stop_times[-1] > rig.servo_times[-1]
     (control,) = rig.controls
     assert_stopped_on_disconnect(control)
@@ -207,7 +223,8 @@ def checkpoint(tmp_path_factory, scene_files):
     from lerobot_affordtraj.affordance.image_encoders import make_image_encoder
     from lerobot_affordtraj.affordance.memory import save_memory
     from lerobot_affordtraj.cli.build_memory import build_memory_from_dataset
-    from lerobot_affordtraj.real.enrich import PerceptionSettings, enrich_dataset
+    from lerobot_affordtraj.perception.rgbd_perception import PerceptionSettings
+    from lerobot_affordtraj.real.enrich import enrich_dataset
 
     from ..helpers import make_tiny_policy
 
@@ -216,17 +233,31 @@ def checkpoint(tmp_path_factory, scene_files):
     rec, aff = tmp / "rec", tmp / "aff"
     with UR7eRig() as rig, in_process():
         record(record_config(rig, bag, calib, rec, teleop, num_episodes=1))
-    settings = PerceptionSettings(camera="front", prompt="red cube", segmenter=SEGMENTER, num_points=256,
-                                  workspace_min=WORKSPACE_MIN, workspace_max=WORKSPACE_MAX)
+    settings = PerceptionSettings(
+        camera="front",
+        prompt="red cube",
+        segmenter=SEGMENTER,
+        num_points=256,
+        workspace_min=WORKSPACE_MIN,
+        workspace_max=WORKSPACE_MAX,
+    )
     report = enrich_dataset("local/ur7e_rec", rec, aff, settings)
     assert report.written == 1, report
-    memory = build_memory_from_dataset(LeRobotDataset("local/ur7e_rec_affordtraj_memory", root=f"{aff}_memory"),
-                                       "front", [1], make_image_encoder("color_shape"))
+    memory = build_memory_from_dataset(
+        LeRobotDataset("local/ur7e_rec_affordtraj_memory", root=f"{aff}_memory"),
+        "front",
+        [1],
+        make_image_encoder("color_shape"),
+    )
     save_memory(memory, tmp / "memory.safetensors")
     dataset = LeRobotDataset("local/ur7e_rec_affordtraj", root=aff)
     policy, pre, post = make_tiny_policy(
-        dataset, affordance_memory_path=str(tmp / "memory.safetensors"), anchor_camera="front",
-        rgbd_perception_path=str(aff), num_inference_steps=2, pose_num_inference_steps=4,
+        dataset,
+        affordance_memory_path=str(tmp / "memory.safetensors"),
+        anchor_camera="front",
+        rgbd_perception_path=str(aff),
+        num_inference_steps=2,
+        pose_num_inference_steps=4,
     )
     ckpt = tmp / "pretrained_model"
     for part in (policy, pre, post):
@@ -243,10 +274,15 @@ def write_cube_leaves_recording(directory: Path, calib: Path, visible: int, num_
         return scene(i) if i < visible else [scene(i)[0], gone]
 
     bag = directory / "leaves.bag"
-    write_recording(bag, frames, num_frames=num_frames, fps=10,
-                    camera_to_scene=np.asarray(json.loads(calib.read_text())["camera_to_base"]),
-                    color_intrinsics=intrinsics_from_fov(160, 120, 70.0),
-                    depth_intrinsics=intrinsics_from_fov(128, 96, 80.0))
+    write_recording(
+        bag,
+        frames,
+        num_frames=num_frames,
+        fps=10,
+        camera_to_scene=np.asarray(json.loads(calib.read_text())["camera_to_base"]),
+        color_intrinsics=intrinsics_from_fov(160, 120, 70.0),
+        depth_intrinsics=intrinsics_from_fov(128, 96, 80.0),
+    )
     return bag
 
 
@@ -292,8 +328,9 @@ def test_ctrl_c_during_rollout(tmp_path, scene_files, checkpoint, caplog, python
     root = tmp_path / "rollout"
     caplog.set_level(logging.INFO)
     with UR7eRig() as rig, watch_episodes() as watch, in_process():
-        rig.on_servo_j = ctrl_c = at_servo_j(watch, episode=0, count=2,
-                                             action=lambda: os.kill(os.getpid(), signal.SIGINT))
+        rig.on_servo_j = ctrl_c = at_servo_j(
+            watch, episode=0, count=2, action=lambda: os.kill(os.getpid(), signal.SIGINT)
+        )
         cfg = rollout_config(rig, bag, calib, checkpoint, root, episode_time_s=5)
         cfg.return_to_initial_position = False
         rollout(cfg)

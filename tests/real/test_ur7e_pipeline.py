@@ -66,27 +66,60 @@ def test_record_enrich_train_rollout(tmp_path, caplog):
         assert_stopped_on_disconnect(record_control)
 
         # --- enrich, memory, train: the installed CLIs
-        run_cli("affordtraj-enrich", [
-            "--dataset.repo_id=local/ur7e_rec", f"--dataset.root={rec}", f"--output_root={aff}", "--camera=front",
-            "--prompt=red cube", "--segmenter={type: tabletop, table_normal: [0, 0, 1], min_mask_pixels: 40}",
-            f"--workspace_min={list(WORKSPACE_MIN)}", f"--workspace_max={list(WORKSPACE_MAX)}", "--num_points=256",
-        ], tmp_path)
+        run_cli(
+            "affordtraj-enrich",
+            [
+                "--dataset.repo_id=local/ur7e_rec",
+                f"--dataset.root={rec}",
+                f"--output_root={aff}",
+                "--camera=front",
+                "--prompt=red cube",
+                "--segmenter={type: tabletop, table_normal: [0, 0, 1], min_mask_pixels: 40}",
+                f"--workspace_min={list(WORKSPACE_MIN)}",
+                f"--workspace_max={list(WORKSPACE_MAX)}",
+                "--num_points=256",
+            ],
+            tmp_path,
+        )
         assert json.loads((aff / "meta" / "info.json").read_text())["total_episodes"] == 2
-        run_cli("affordtraj-build-memory", [
-            "--dataset.repo_id=local/ur7e_rec_affordtraj_memory", f"--dataset.root={aff}_memory",
-            "--camera=front", "--target_segmentation_ids=[1]", f"--output={tmp_path / 'memory.safetensors'}",
-        ], tmp_path)
-        run_cli("lerobot-train", [
-            "--policy.type=affordtraj", "--policy.preset=small", "--policy.device=cpu",
-            "--dataset.repo_id=local/ur7e_rec_affordtraj", f"--dataset.root={aff}", "--steps=2", "--batch_size=4",
-            f"--output_dir={tmp_path / 'train'}", "--num_workers=0", "--save_freq=2", "--log_freq=1",
-            f"--policy.affordance_memory_path={tmp_path / 'memory.safetensors'}", "--policy.anchor_camera=front",
-            f"--policy.rgbd_perception_path={aff}",
-            # few DDIM steps: the rollout's 1 s episodes then see several control steps on a CPU
-            "--policy.num_inference_steps=2", "--policy.pose_num_inference_steps=4",
-        ], tmp_path)
+        run_cli(
+            "affordtraj-build-memory",
+            [
+                "--dataset.repo_id=local/ur7e_rec_affordtraj_memory",
+                f"--dataset.root={aff}_memory",
+                "--camera=front",
+                "--target_segmentation_ids=[1]",
+                f"--output={tmp_path / 'memory.safetensors'}",
+            ],
+            tmp_path,
+        )
+        run_cli(
+            "lerobot-train",
+            [
+                "--policy.type=affordtraj",
+                "--policy.preset=small",
+                "--policy.device=cpu",
+                "--dataset.repo_id=local/ur7e_rec_affordtraj",
+                f"--dataset.root={aff}",
+                "--steps=2",
+                "--batch_size=4",
+                f"--output_dir={tmp_path / 'train'}",
+                "--num_workers=0",
+                "--save_freq=2",
+                "--log_freq=1",
+                f"--policy.affordance_memory_path={tmp_path / 'memory.safetensors'}",
+                "--policy.anchor_camera=front",
+                f"--policy.rgbd_perception_path={aff}",
+                # few DDIM steps: the rollout's 1 s episodes then see several control steps on a CPU
+                "--policy.num_inference_steps=2",
+                "--policy.pose_num_inference_steps=4",
+            ],
+            tmp_path,
+        )
         ckpt = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
-        steps = [s["registry_name"] for s in json.loads((ckpt / "policy_preprocessor.json").read_text())["steps"]]
+        steps = [
+            s["registry_name"] for s in json.loads((ckpt / "policy_preprocessor.json").read_text())["steps"]
+        ]
         assert steps.index("affordtraj_rgbd_perception") < steps.index("affordtraj_anchor")
 
         # --- rollout: 2 episodes, per-episode processor state

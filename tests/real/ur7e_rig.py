@@ -214,9 +214,7 @@ class UR7eRig:
 def teleop_file(path: Path, steps: int = 40) -> Path:
     """Scripted teleoperator rows: the base turns 0.02 rad per step, the elbow asks 0.1 rad beyond its limit,
     the gripper closes from step 4 on (the contact event `affordtraj-enrich` labels)."""
-    rows = [
-        [Q0[0] + 0.02 * k, Q0[1], Q0[2] + 0.1, *Q0[3:], 1.0 if k >= 4 else 0.0] for k in range(steps)
-    ]
+    rows = [[Q0[0] + 0.02 * k, Q0[1], Q0[2] + 0.1, *Q0[3:], 1.0 if k >= 4 else 0.0] for k in range(steps)]
     path.write_text(json.dumps({"names": [*JOINT_NAMES, GRIPPER_NAME], "actions": rows}))
     return path
 
@@ -252,7 +250,9 @@ def assert_stopped_on_disconnect(control) -> None:
     assert names[-3:] == ["servoStop", "stopScript", "disconnect"], names[-8:]
 
 
-def record_config(rig: UR7eRig | None, bag: Path, calib: Path, root: Path, teleop: Path, robot=None, **dataset):
+def record_config(
+    rig: UR7eRig | None, bag: Path, calib: Path, root: Path, teleop: Path, robot=None, **dataset
+):
     """LeRobot's `RecordConfig` for `record()`: the follower on `rig` (or the `robot` config given), the scripted
     teleoperator playing `teleop`, 2 episodes of 1 s at 10 fps into `root` (`dataset` overrides
     `DatasetRecordConfig` fields)."""
@@ -293,8 +293,17 @@ def rollout_config(rig: UR7eRig, bag: Path, calib: Path, ckpt: Path, root: Path,
 
 
 def _dataset_fields(repo_id: str, root: Path, overrides: dict) -> dict:
-    fields = {"repo_id": repo_id, "root": root, "single_task": TASK, "fps": FPS, "episode_time_s": 1,
-              "reset_time_s": 0, "num_episodes": 2, "push_to_hub": False, "no_stamp": True}
+    fields = {
+        "repo_id": repo_id,
+        "root": root,
+        "single_task": TASK,
+        "fps": FPS,
+        "episode_time_s": 1,
+        "reset_time_s": 0,
+        "num_episodes": 2,
+        "push_to_hub": False,
+        "no_stamp": True,
+    }
     return {**fields, **overrides}
 
 
@@ -302,8 +311,16 @@ def assert_nothing_left_behind(timeout_s: float = 5.0) -> None:
     """No follower keepalive, fake gripper or A1 heartbeat thread, no non-daemon thread, no child process."""
 
     def leftovers():
-        threads = [t for t in threading.enumerate() if t is not threading.main_thread() and (
-            not t.daemon or t.name.endswith("_keepalive") or t.name in ("fake-robotiq", "affordtraj-a1-heartbeat"))]
+        threads = [
+            t
+            for t in threading.enumerate()
+            if t is not threading.main_thread()
+            and (
+                not t.daemon
+                or t.name.endswith("_keepalive")
+                or t.name in ("fake-robotiq", "affordtraj-a1-heartbeat")
+            )
+        ]
         return threads + multiprocessing.active_children()
 
     deadline = time.monotonic() + timeout_s

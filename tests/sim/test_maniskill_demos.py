@@ -10,7 +10,7 @@ import torch
 
 pytest.importorskip("mani_skill")
 
-from lerobot_affordtraj.constants import (  # noqa: E402
+from lerobot_affordtraj.constants import (
     ACTION,
     OBS_CONTACT_POINT,
     OBS_OBJECT_POSE,
@@ -54,7 +54,9 @@ def test_contact_label_is_one_object_fixed_point(pushcube):
     ds = LeRobotDataset("local/pushcube", root=pushcube[0])
     ep = ds.meta.episodes[0]
     items = [ds[i] for i in range(int(ep["dataset_from_index"]), int(ep["dataset_to_index"]))]
-    local = torch.stack([pose_apply(pose_inverse(it[OBS_OBJECT_POSE]), it[OBS_CONTACT_POINT]) for it in items])
+    local = torch.stack(
+        [pose_apply(pose_inverse(it[OBS_OBJECT_POSE]), it[OBS_CONTACT_POINT]) for it in items]
+    )
     assert (local - local[0]).abs().max() < 1e-4
     # On the 4 cm cube's surface (one coordinate at the half-size), the face the TCP pushes (-x).
     assert abs(local[0].abs().max().item() - 0.02) < 1e-4 and local[0][0] < -0.0199, local[0]
@@ -86,7 +88,9 @@ def test_memory_dataset_builds_a_memory(pushcube):
     root = pushcube[0]
     meta = json.loads((root / "meta" / "affordtraj_demos.json").read_text())
     data = LeRobotDataset("local/pushcube_memory", root=f"{root}_memory")
-    memory = build_memory_from_dataset(data, meta["camera"], [meta["source_segmentation_id"]], ColorShapeEncoder())
+    memory = build_memory_from_dataset(
+        data, meta["camera"], [meta["source_segmentation_id"]], ColorShapeEncoder()
+    )
     assert len(memory) == 2 and memory.crop.shape[1:] == (128, 128, 3)
     # Depth as LeRobot stores it: a depth-map feature in millimetres, equal to the env's metric depth.
     from lerobot_affordtraj.constants import CameraKeys
@@ -94,7 +98,11 @@ def test_memory_dataset_builds_a_memory(pushcube):
 
     keys = CameraKeys(meta["camera"])
     feature = data.meta.features[keys.image_depth]
-    assert feature["info"]["is_depth_map"] and feature["info"]["depth_unit"] == "mm" and keys.depth not in data.meta.features
+    assert (
+        feature["info"]["is_depth_map"]
+        and feature["info"]["depth_unit"] == "mm"
+        and keys.depth not in data.meta.features
+    )
     env = ManiSkillEnv("PushCube-v1", perception=True)
     frame, _ = env.reset(seed=0)
     env.close()
@@ -122,8 +130,19 @@ def test_lerobot_dataset_viz_opens_our_datasets(pushcube, tmp_path, suffix):
 
     root = Path(f"{pushcube[0]}{suffix}")
     out = tmp_path / "rrd"
-    run_cli("lerobot-dataset-viz", [f"--repo-id=local/pushcube{suffix}", f"--root={root}", "--episode-index=0",
-                                    "--mode=local", "--save=1", f"--output-dir={out}", "--num-workers=0"], tmp_path)
+    run_cli(
+        "lerobot-dataset-viz",
+        [
+            f"--repo-id=local/pushcube{suffix}",
+            f"--root={root}",
+            "--episode-index=0",
+            "--mode=local",
+            "--save=1",
+            f"--output-dir={out}",
+            "--num-workers=0",
+        ],
+        tmp_path,
+    )
     (rrd,) = out.glob("*.rrd")
     payload = rrd.read_bytes()
     if not suffix:

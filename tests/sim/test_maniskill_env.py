@@ -293,7 +293,9 @@ def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):
             first, info = env.reset(seed=3)
             assert info["empty_cloud_frames"] == 0
             spec = env.task_spec
-            env.task_spec = dataclasses.replace(spec, workspace_min=(5.0, 5.0, 5.0), workspace_max=(6.0, 6.0, 6.0))
+            env.task_spec = dataclasses.replace(
+                spec, workspace_min=(5.0, 5.0, 5.0), workspace_max=(6.0, 6.0, 6.0)
+            )
             if mode == "error":
                 with pytest.raises(EmptyCloudError, match="no valid point left"):
                     env.step(np.zeros(4, np.float32))

@@ -17,8 +17,14 @@ from lerobot_affordtraj.sim.maniskill.tasks import TASKS, ManiSkillTaskSpec
 
 
 def test_every_task_view_derives_from_the_one_registry():
-    assert set(TASKS) == {"PickCube-v1", "StackCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "PushCube-v1",
-                          "PokeCube-v1"}
+    assert set(TASKS) == {
+        "PickCube-v1",
+        "StackCube-v1",
+        "PegInsertionSide-v1",
+        "PlugCharger-v1",
+        "PushCube-v1",
+        "PokeCube-v1",
+    }
     assert tasks.ALL_TASKS == tuple(TASKS) == benchmark.TASK_ORDER == maniskill_demos.ALL_TASKS
     assert set(tasks.SCRIPTED_TASKS) | set(tasks.PLANNED_TASKS) == set(TASKS)
     assert not set(tasks.SCRIPTED_TASKS) & set(tasks.PLANNED_TASKS)
@@ -32,8 +38,14 @@ def test_every_task_view_derives_from_the_one_registry():
         assert spec.env_id == task
         assert (spec.scripted_solution is None) == (task in tasks.PLANNED_TASKS)
     # The paper's table order, as each file's `table_order` gives it.
-    assert tasks.ALL_TASKS == ("PickCube-v1", "PegInsertionSide-v1", "PlugCharger-v1", "StackCube-v1",
-                               "PokeCube-v1", "PushCube-v1")
+    assert tasks.ALL_TASKS == (
+        "PickCube-v1",
+        "PegInsertionSide-v1",
+        "PlugCharger-v1",
+        "StackCube-v1",
+        "PokeCube-v1",
+        "PushCube-v1",
+    )
 
 
 def test_a_new_file_is_a_new_task(tmp_path):
@@ -49,8 +61,9 @@ def test_a_new_file_is_a_new_task(tmp_path):
         "    robot_uids='panda', max_episode_steps=100, source_actor='peg', target_actor=None,\n"
         "    cloud_actors=('peg',), expected_segmentation_ids={'peg': 18}, planner_yield=0.9, table_order=0)\n"
     )
-    spec = importlib.util.spec_from_file_location("copied_tasks", package / "__init__.py",
-                                                  submodule_search_locations=[str(package)])
+    spec = importlib.util.spec_from_file_location(
+        "copied_tasks", package / "__init__.py", submodule_search_locations=[str(package)]
+    )
     module = importlib.util.module_from_spec(spec)
     sys.modules["copied_tasks"] = module
     try:

@@ -62,9 +62,7 @@ def project(point_world: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.nd
     return np.array([k[0, 0] * p[0] / p[2] + k[0, 2], k[1, 1] * p[1] / p[2] + k[1, 2]])
 
 
-def memory_entry_from_view(
-    view: RGBDView, contact_world, object_pose, encoder, crop_size: int = 128
-) -> dict:
+def memory_entry_from_view(view: RGBDView, contact_world, object_pose, encoder, crop_size: int = 128) -> dict:
     """The memory fields (contact, embedding, pose, crop, contact_pixel) of one demonstration view.
 
     Args:
@@ -150,13 +148,17 @@ def estimate_anchor(
         c_world = back_project(box.to_image(matched), view.depth, view.intrinsics, view.cam_to_world)
         gap = distance_to_object(c_world, view)
         if gap > MAX_CONTACT_TO_OBJECT_M:
-            raise ValueError(f"the transferred contact lies {100 * gap:.1f} cm from the target object's points "
-                             f"(more than {100 * MAX_CONTACT_TO_OBJECT_M:.0f} cm): not on the object.")
+            raise ValueError(
+                f"the transferred contact lies {100 * gap:.1f} cm from the target object's points "
+                f"(more than {100 * MAX_CONTACT_TO_OBJECT_M:.0f} cm): not on the object."
+            )
     except ValueError as err:
         if transfer_fallback == "error":
             raise
         # The caller logs it (the preprocessor step: first time and at 10, 100, ... with a count).
-        return Anchor(memory.contact[entry].numpy(), entry, similarity, "memory_contact", fallback_reason=str(err))
+        return Anchor(
+            memory.contact[entry].numpy(), entry, similarity, "memory_contact", fallback_reason=str(err)
+        )
     pose = torch.as_tensor(np.asarray(object_pose), dtype=torch.float32)
     c_obj = pose_apply(pose_inverse(pose), torch.as_tensor(c_world, dtype=torch.float32)).numpy()
     return Anchor(c_obj, entry, similarity, "transfer")
@@ -181,11 +183,13 @@ def check_depth_units(depth_m: np.ndarray, key: str, keys: CameraKeys) -> None:
     if median > hi:
         raise ValueError(
             f"'{key}' has a median depth of {median:.1f} m: that is millimetres read as metres. Pass millimetre "
-            f"depth as '{keys.image_depth}' (LeRobot's convention; converted here), or metres as '{keys.depth}'.")
+            f"depth as '{keys.image_depth}' (LeRobot's convention; converted here), or metres as '{keys.depth}'."
+        )
     if median < lo:
         raise ValueError(
             f"'{key}' has a median depth of {median * 1000:.2f} mm: that is metres read as millimetres. Pass metres "
-            f"as '{keys.depth}', or millimetres as '{keys.image_depth}'.")
+            f"as '{keys.depth}', or millimetres as '{keys.image_depth}'."
+        )
 
 
 def rgbd_view(

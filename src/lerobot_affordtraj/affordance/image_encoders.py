@@ -35,7 +35,9 @@ def _check_crops(crops: np.ndarray, masks: np.ndarray | None) -> None:
             raise ValueError(f"masks must be (B, S, S) like the crops, got {masks.shape}.")
         empty = [i for i in range(len(masks)) if not masks[i].any()]
         if empty:
-            raise ValueError(f"object masks {empty} are empty: segmentation found no object pixels in those crops.")
+            raise ValueError(
+                f"object masks {empty} are empty: segmentation found no object pixels in those crops."
+            )
 
 
 class ColorShapeEncoder:
@@ -85,14 +87,18 @@ class CLIPImageEncoder:
         try:
             from transformers import CLIPImageProcessor, CLIPVisionModelWithProjection
         except ImportError as e:  # pragma: no cover - depends on the install
-            raise ImportError("The CLIP backend needs transformers: pip install 'lerobot_policy_affordtraj[perception]'") from e
+            raise ImportError(
+                "The CLIP backend needs transformers: pip install 'lerobot_policy_affordtraj[perception]'"
+            ) from e
         model_dir = Path(model_dir)
         if not (model_dir / "config.json").is_file():
             raise FileNotFoundError(
                 f"No CLIP model in {model_dir} (config.json missing). Point `model_dir` at a directory made by "
                 "CLIPVisionModelWithProjection.save_pretrained (e.g. a downloaded openai/clip-vit-base-patch32)."
             )
-        self.model = CLIPVisionModelWithProjection.from_pretrained(model_dir, local_files_only=True).to(device).eval()
+        self.model = (
+            CLIPVisionModelWithProjection.from_pretrained(model_dir, local_files_only=True).to(device).eval()
+        )
         self.processor = CLIPImageProcessor.from_pretrained(model_dir, local_files_only=True)
         self.device = device
 

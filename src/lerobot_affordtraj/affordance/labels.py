@@ -33,7 +33,9 @@ from ..geometry.se3 import pose_apply, pose_inverse
 
 
 def _apply(poses: np.ndarray, points: np.ndarray) -> np.ndarray:
-    return pose_apply(torch.as_tensor(poses, dtype=torch.float64), torch.as_tensor(points, dtype=torch.float64)).numpy()
+    return pose_apply(
+        torch.as_tensor(poses, dtype=torch.float64), torch.as_tensor(points, dtype=torch.float64)
+    ).numpy()
 
 
 def to_object_frame(pose: np.ndarray, point: np.ndarray) -> np.ndarray:

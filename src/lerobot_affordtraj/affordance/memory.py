@@ -49,20 +49,30 @@ class AffordanceMemory:
     def __len__(self) -> int:
         return int(self.task_index.shape[0])
 
-    def add(self, task: str, contact, embedding, pose, crop, contact_pixel, encoder: str, motion=None) -> None:
+    def add(
+        self, task: str, contact, embedding, pose, crop, contact_pixel, encoder: str, motion=None
+    ) -> None:
         """Append one entry (embedding (D,), crop (S, S, 3) uint8, motion (L, 7) or None)."""
         if self.encoder and encoder != self.encoder:
-            raise ValueError(f"memory embeddings come from {self.encoder!r}, not {encoder!r}; use one encoder.")
+            raise ValueError(
+                f"memory embeddings come from {self.encoder!r}, not {encoder!r}; use one encoder."
+            )
         self.encoder = encoder
         if task not in self.tasks:
             self.tasks.append(task)
-        emb = torch.nn.functional.normalize(torch.as_tensor(embedding, dtype=torch.float32).reshape(1, -1), dim=-1)
+        emb = torch.nn.functional.normalize(
+            torch.as_tensor(embedding, dtype=torch.float32).reshape(1, -1), dim=-1
+        )
         crop_t = torch.as_tensor(crop, dtype=torch.uint8).unsqueeze(0)
         if len(self):
             if emb.shape[1] != self.embedding.shape[1]:
-                raise ValueError(f"embedding width {emb.shape[1]} differs from the memory's {self.embedding.shape[1]}.")
+                raise ValueError(
+                    f"embedding width {emb.shape[1]} differs from the memory's {self.embedding.shape[1]}."
+                )
             if crop_t.shape[1:] != self.crop.shape[1:]:
-                raise ValueError(f"crop shape {tuple(crop_t.shape[1:])} differs from the memory's {tuple(self.crop.shape[1:])}.")
+                raise ValueError(
+                    f"crop shape {tuple(crop_t.shape[1:])} differs from the memory's {tuple(self.crop.shape[1:])}."
+                )
         first = len(self) == 0
 
         def cat(old: Tensor, new: Tensor) -> Tensor:
@@ -73,8 +83,14 @@ class AffordanceMemory:
         self.embedding = cat(self.embedding, emb)
         self.pose = cat(self.pose, torch.as_tensor(pose, dtype=torch.float32).reshape(1, 7))
         self.crop = cat(self.crop, crop_t)
-        self.contact_pixel = cat(self.contact_pixel, torch.as_tensor(contact_pixel, dtype=torch.float32).reshape(1, 2))
-        new = torch.tensor([IDENTITY_POSE]) if motion is None else torch.as_tensor(motion, dtype=torch.float32).reshape(-1, 7)
+        self.contact_pixel = cat(
+            self.contact_pixel, torch.as_tensor(contact_pixel, dtype=torch.float32).reshape(1, 2)
+        )
+        new = (
+            torch.tensor([IDENTITY_POSE])
+            if motion is None
+            else torch.as_tensor(motion, dtype=torch.float32).reshape(-1, 7)
+        )
         if len(new) == 0:
             raise ValueError("an entry's motion needs at least one pose (its first, the identity).")
         width = max(new.shape[0], self.motion.shape[1] if not first else 1)
@@ -90,7 +106,9 @@ class AffordanceMemory:
                 "and train with --policy.affordance_memory_path=<file>."
             )
         if task not in self.tasks:
-            raise ValueError(f"Task {task!r} has no entry in the affordance memory; known tasks: {self.tasks}.")
+            raise ValueError(
+                f"Task {task!r} has no entry in the affordance memory; known tasks: {self.tasks}."
+            )
 
     def retrieve(self, task: str, embedding: Tensor) -> tuple[int, float]:
         """Index and cosine similarity of the nearest entry of `task` to `embedding` (D,).
@@ -100,7 +118,9 @@ class AffordanceMemory:
         """
         self.check_task(task)
         rows = torch.nonzero(self.task_index == self.tasks.index(task)).reshape(-1)
-        query = torch.nn.functional.normalize(torch.as_tensor(embedding, dtype=torch.float32).reshape(-1), dim=0)
+        query = torch.nn.functional.normalize(
+            torch.as_tensor(embedding, dtype=torch.float32).reshape(-1), dim=0
+        )
         sims = self.embedding[rows] @ query
         best = int(torch.argmax(sims))
         return int(rows[best]), float(sims[best])
@@ -154,6 +174,8 @@ def load_memory(path) -> AffordanceMemory:
     with safe_open(str(path), framework="pt") as f:
         meta = f.metadata() or {}
         if meta.get("format") != "affordtraj-memory-v1":
-            raise ValueError(f"{path} is not an affordtraj memory file (metadata format {meta.get('format')!r}).")
-        state = {k: f.get_tensor(k) for k in f.keys()}
+            raise ValueError(
+                f"{path} is not an affordtraj memory file (metadata format {meta.get('format')!r})."
+            )
+        state = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118  (safe_open is not iterable)
     return AffordanceMemory.from_state_dict(json.loads(meta["tasks"]), meta["encoder"], state)

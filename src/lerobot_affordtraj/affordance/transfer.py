@@ -50,13 +50,19 @@ def crop_object(image: np.ndarray, mask: np.ndarray, size: int = 128, margin: fl
     side = max(side * (1 + 2 * margin), 8.0)
     box = CropBox(cu - side / 2, cv - side / 2, side / size)
     affine = np.array([[1 / box.scale, 0, -box.u0 / box.scale], [0, 1 / box.scale, -box.v0 / box.scale]])
-    crop = cv2.warpAffine(image, affine, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    crop = cv2.warpAffine(
+        image, affine, (size, size), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE
+    )
     crop_mask = cv2.warpAffine(mask.astype(np.uint8), affine, (size, size), flags=cv2.INTER_NEAREST) > 0
     return crop, crop_mask, box
 
 
 def back_project(
-    pixel, depth: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.ndarray | None = None, search_radius: int = 3
+    pixel,
+    depth: np.ndarray,
+    intrinsics: np.ndarray,
+    cam_to_world: np.ndarray | None = None,
+    search_radius: int = 3,
 ) -> np.ndarray:
     """3-D point of an image pixel from metric depth (OpenCV camera convention).
 
@@ -71,12 +77,17 @@ def back_project(
     """
     h, w = depth.shape
     u, v = float(pixel[0]), float(pixel[1])
-    iu, iv = int(round(u)), int(round(v))
+    iu, iv = round(u), round(v)
     if not (0 <= iu < w and 0 <= iv < h):
         raise ValueError(f"matched pixel ({u:.1f}, {v:.1f}) lies outside the {w}x{h} depth image.")
     z = depth[iv, iu]
     if not (np.isfinite(z) and z > 0):
-        lo_v, hi_v, lo_u, hi_u = max(iv - search_radius, 0), iv + search_radius + 1, max(iu - search_radius, 0), iu + search_radius + 1
+        lo_v, hi_v, lo_u, hi_u = (
+            max(iv - search_radius, 0),
+            iv + search_radius + 1,
+            max(iu - search_radius, 0),
+            iu + search_radius + 1,
+        )
         window = depth[lo_v:hi_v, lo_u:hi_u]
         valid = np.isfinite(window) & (window > 0)
         if not valid.any():
@@ -94,8 +105,9 @@ def back_project(
     return point[:3]
 
 
-def back_project_pixels(pixels: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray,
-                        cam_to_world: np.ndarray | None = None) -> np.ndarray:
+def back_project_pixels(
+    pixels: np.ndarray, depth: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.ndarray | None = None
+) -> np.ndarray:
     """(M, 3) points of the integer pixels (M, 2) = (u, v) that have valid depth (others are dropped)."""
     pixels = np.asarray(pixels, np.int64).reshape(-1, 2)
     z = depth[pixels[:, 1], pixels[:, 0]].astype(np.float64)
@@ -130,11 +142,15 @@ class SiftRansacMatcher:
         kp1, d1 = self.sift.detectAndCompute(gray(src_crop), m_src)
         kp2, d2 = self.sift.detectAndCompute(gray(tgt_crop), m_tgt)
         if d1 is None or d2 is None or len(kp1) < 2 or len(kp2) < 2:
-            raise ValueError("contact transfer: too few SIFT features on the object (textureless or tiny crop).")
+            raise ValueError(
+                "contact transfer: too few SIFT features on the object (textureless or tiny crop)."
+            )
         pairs = cv2.BFMatcher(cv2.NORM_L2).knnMatch(d1, d2, k=2)
         good = [m for m, n in (p for p in pairs if len(p) == 2) if m.distance < self.ratio * n.distance]
         if len(good) < self.min_inliers:
-            raise ValueError(f"contact transfer: {len(good)} SIFT matches pass the ratio test (< {self.min_inliers}).")
+            raise ValueError(
+                f"contact transfer: {len(good)} SIFT matches pass the ratio test (< {self.min_inliers})."
+            )
         src = np.float32([kp1[m.queryIdx].pt for m in good])
         dst = np.float32([kp2[m.trainIdx].pt for m in good])
         transform, inliers = cv2.estimateAffinePartial2D(
@@ -160,7 +176,9 @@ class DinoV2Matcher:
         try:
             from transformers import Dinov2Model
         except ImportError as e:  # pragma: no cover
-            raise ImportError("The DINOv2 backend needs transformers: pip install 'lerobot_policy_affordtraj[perception]'") from e
+            raise ImportError(
+                "The DINOv2 backend needs transformers: pip install 'lerobot_policy_affordtraj[perception]'"
+            ) from e
         model_dir = Path(model_dir)
         if not (model_dir / "config.json").is_file():
             raise FileNotFoundError(f"No DINOv2 model in {model_dir} (config.json missing).")
@@ -171,8 +189,15 @@ class DinoV2Matcher:
 
     @torch.no_grad()
     def _features(self, crop: np.ndarray) -> torch.Tensor:
-        img = cv2.resize(crop, (self.side, self.side), interpolation=cv2.INTER_LINEAR).astype(np.float32) / 255.0
-        x = torch.from_numpy(((img - self.MEAN) / self.STD).astype(np.float32)).permute(2, 0, 1)[None].to(self.device)
+        img = (
+            cv2.resize(crop, (self.side, self.side), interpolation=cv2.INTER_LINEAR).astype(np.float32)
+            / 255.0
+        )
+        x = (
+            torch.from_numpy(((img - self.MEAN) / self.STD).astype(np.float32))
+            .permute(2, 0, 1)[None]
+            .to(self.device)
+        )
         tokens = self.model(pixel_values=x).last_hidden_state[0, 1:]  # drop [CLS]
         n = self.side // self.patch
         return torch.nn.functional.normalize(tokens[-n * n :].reshape(n, n, -1), dim=-1).cpu()

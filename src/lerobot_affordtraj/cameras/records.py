@@ -63,7 +63,9 @@ def store_camera_records(dataset_root: str | Path | None, robot_type: str, camer
     that has one, into `<dataset_root>/meta/` (nothing when `dataset_root` is None)."""
     if dataset_root is None:
         return None
-    records = {name: cam.calibration_record() for name, cam in cameras.items() if hasattr(cam, "calibration_record")}
+    records = {
+        name: cam.calibration_record() for name, cam in cameras.items() if hasattr(cam, "calibration_record")
+    }
     if not records:
         raise ValueError(
             f"camera_records_root={dataset_root} is set but none of the cameras {sorted(cameras)} has a calibration "

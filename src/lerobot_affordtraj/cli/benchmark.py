@@ -68,8 +68,14 @@ def run(cfg: BenchmarkConfig) -> None:
     except ValueError as err:
         raise ValueError(f"--train_seeds must be comma-separated integers, got {cfg.train_seeds!r}.") from err
     settings = BenchmarkSettings(**{f.name: getattr(cfg, f.name) for f in fields(BenchmarkSettings)})
-    run_benchmark(_split(cfg.tasks, "tasks"), _split(cfg.methods, "methods"), seeds, settings,
-                  Path(cfg.output_dir), results)
+    run_benchmark(
+        _split(cfg.tasks, "tasks"),
+        _split(cfg.methods, "methods"),
+        seeds,
+        settings,
+        Path(cfg.output_dir),
+        results,
+    )
     print(f"results: {results.resolve()} (render with --report)")
 
 

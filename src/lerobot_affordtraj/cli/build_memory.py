@@ -80,20 +80,31 @@ class BuildMemoryConfig:
 def episode_motion(dataset, episode: int) -> torch.Tensor:
     """(L, 7) an episode's object poses relative to its first one, R_j = T_0^-1 T_j."""
     ep = dataset.meta.episodes[int(episode)]
-    rows = dataset.hf_dataset.select_columns([OBS_OBJECT_POSE])[int(ep["dataset_from_index"]):int(ep["dataset_to_index"])]
+    rows = dataset.hf_dataset.select_columns([OBS_OBJECT_POSE])[
+        int(ep["dataset_from_index"]) : int(ep["dataset_to_index"])
+    ]
     poses = torch.as_tensor(np.asarray(rows[OBS_OBJECT_POSE], dtype=np.float32)).reshape(-1, 7)
     return pose_compose(pose_inverse(poses[:1]).expand_as(poses), poses)
 
 
-def build_memory_from_dataset(dataset, camera: str, target_segmentation_ids, encoder, crop_size: int = 128,
-                              episodes=None, motion_dataset=None) -> AffordanceMemory:
+def build_memory_from_dataset(
+    dataset,
+    camera: str,
+    target_segmentation_ids,
+    encoder,
+    crop_size: int = 128,
+    episodes=None,
+    motion_dataset=None,
+) -> AffordanceMemory:
     """One memory entry per episode (first frame) of a loaded `LeRobotDataset` (module docstring).
 
     `motion_dataset`: where each episode's motion is read (None: `dataset`); it must have as many episodes.
     """
     for key in (OBS_CONTACT_POINT, OBS_OBJECT_POSE):
         if key not in dataset.meta.features:
-            raise ValueError(f"the dataset has no '{key}' feature: the memory needs contact labels and object poses.")
+            raise ValueError(
+                f"the dataset has no '{key}' feature: the memory needs contact labels and object poses."
+            )
     for name, ds in (("dataset", dataset), ("motion dataset", motion_dataset)):
         if ds is not None and ds.meta.episodes is None:
             raise ValueError(

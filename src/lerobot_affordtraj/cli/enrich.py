@@ -72,15 +72,18 @@ class EnrichConfig:
 
 @draccus.wrap()
 def main(cfg: EnrichConfig) -> None:
+    from ..perception.rgbd_perception import PerceptionSettings
     from ..progress import quiet_dataset_writes
-    from ..real.enrich import PerceptionSettings, enrich_dataset
+    from ..real.enrich import enrich_dataset
 
     logging.basicConfig(level=logging.INFO)
     for name in ("repo_id", "root"):
         if not getattr(cfg.dataset, name):
             raise ValueError(f"affordtraj-enrich: set --dataset.{name}.")
     if not cfg.output_root or not cfg.prompt:
-        raise ValueError("affordtraj-enrich: set --output_root and --prompt (what to segment, e.g. 'red cube').")
+        raise ValueError(
+            "affordtraj-enrich: set --output_root and --prompt (what to segment, e.g. 'red cube')."
+        )
     settings = PerceptionSettings(
         camera=cfg.camera,
         prompt=cfg.prompt,
@@ -94,8 +97,14 @@ def main(cfg: EnrichConfig) -> None:
     records = json.loads(Path(cfg.camera_records).read_text()) if cfg.camera_records else None
     with quiet_dataset_writes():
         report = enrich_dataset(
-            cfg.dataset.repo_id, cfg.dataset.root, cfg.output_root, settings, out_repo_id=cfg.output_repo_id,
-            horizon=cfg.horizon, grasp_threshold=cfg.grasp_threshold, camera_records=records,
+            cfg.dataset.repo_id,
+            cfg.dataset.root,
+            cfg.output_root,
+            settings,
+            out_repo_id=cfg.output_repo_id,
+            horizon=cfg.horizon,
+            grasp_threshold=cfg.grasp_threshold,
+            camera_records=records,
         )
     print(
         f"affordtraj-enrich: {report.written}/{report.episodes} episodes, {report.frames} frames "

@@ -95,10 +95,12 @@ class PosePredictor:
         from lerobot.processor import NormalizerProcessorStep
 
         from ..modeling_affordtraj import AffordTrajPolicy
-        from ..processor_affordtraj import AffordTrajGeometryNormalizerStep
+        from ..processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
 
         if not Path(path).is_dir():
-            raise ValueError(f"--policy.path={path} is not a directory; give a checkpoint's pretrained_model folder.")
+            raise ValueError(
+                f"--policy.path={path} is not a directory; give a checkpoint's pretrained_model folder."
+            )
         self.policy = AffordTrajPolicy.from_pretrained(path).to(device).eval()
         config = self.policy.config
         if self.policy.model.pose_model is None:
@@ -132,17 +134,29 @@ def markdown_tables(results: dict, horizon: int) -> str:
     lines = []
     for history, summary in results.items():
         for frame_set in FRAME_SETS:
-            lines += [f"### {history} history, {frame_set} frames ({summary[frame_set]['frames']} frames)", ""]
+            lines += [
+                f"### {history} history, {frame_set} frames ({summary[frame_set]['frames']} frames)",
+                "",
+            ]
             head = " | ".join(f"k={k + 1}" for k in range(horizon))
             for metric, unit in (("translation_mm", "translation (mm)"), ("rotation_deg", "rotation (deg)")):
                 lines += [f"| {unit} | {head} |", "|---" * (horizon + 1) + "|"]
                 cells = summary[frame_set][metric]
                 for row in (*PREDICTORS, *(f"model-{p}" for p in TRIVIAL)):
-                    lines.append(f"| {row} | " + " | ".join(_fmt(cells[f"k={k + 1}"][row]) for k in range(horizon)) + " |")
+                    lines.append(
+                        f"| {row} | "
+                        + " | ".join(_fmt(cells[f"k={k + 1}"][row]) for k in range(horizon))
+                        + " |"
+                    )
                 lines.append("")
             verdict = all(beats_trivial(summary, frame_set, m) for m in ("translation_mm", "rotation_deg"))
-            lines += [(f"Model beats both trivial predictors at every k (paired 95 % interval < 0), "
-                       f"translation and rotation: **{'yes' if verdict else 'no'}**"), ""]
+            lines += [
+                (
+                    f"Model beats both trivial predictors at every k (paired 95 % interval < 0), "
+                    f"translation and rotation: **{'yes' if verdict else 'no'}**"
+                ),
+                "",
+            ]
     return "\n".join(lines)
 
 
@@ -151,8 +165,13 @@ def plot_per_step(curves: dict, path: Path, title: str) -> None:
     plt = pyplot()
     histories = list(curves)
     horizon = next(iter(curves.values()))["translation_mm"]["model"].shape[1]
-    fig, axes = plt.subplots(2 * len(histories), horizon, figsize=(3.2 * horizon, 2.6 * 2 * len(histories)),
-                             squeeze=False, sharex=True)
+    fig, axes = plt.subplots(
+        2 * len(histories),
+        horizon,
+        figsize=(3.2 * horizon, 2.6 * 2 * len(histories)),
+        squeeze=False,
+        sharex=True,
+    )
     for h, history in enumerate(histories):
         for m, (metric, unit) in enumerate((("translation_mm", "mm"), ("rotation_deg", "deg"))):
             for k in range(horizon):
@@ -183,7 +202,9 @@ def run(cfg: EvalPoseConfig) -> dict:
     runs = {"ground-truth": (0.0, 0.0)}
     if cfg.history_noise_mm or cfg.history_noise_deg:
         runs[f"noisy ({cfg.history_noise_mm:g} mm, {cfg.history_noise_deg:g} deg)"] = (
-            cfg.history_noise_mm, cfg.history_noise_deg)
+            cfg.history_noise_mm,
+            cfg.history_noise_deg,
+        )
     results, curves = {}, {}
     for name, (mm, deg) in runs.items():
         rng = torch.Generator().manual_seed(cfg.noise_seed)
@@ -192,24 +213,34 @@ def run(cfg: EvalPoseConfig) -> dict:
             seen = perturb_history(episode.object_pose, mm, deg, rng) if (mm or deg) else None
             errors.append(episode_errors(episode, predictor.horizon, predictor, seen, cfg.moving_mm))
         results[name] = summarize(errors, predictor.horizon, cfg.bootstrap, cfg.noise_seed)
-        curves[name] = {m: per_step_curves(errors, predictor.horizon, m) for m in ("translation_mm", "rotation_deg")}
+        curves[name] = {
+            m: per_step_curves(errors, predictor.horizon, m) for m in ("translation_mm", "rotation_deg")
+        }
     out = Path(cfg.output_dir)
     out.mkdir(parents=True, exist_ok=True)
     record = {
         "checkpoint": str(cfg.policy.path),
-        "dataset": {"repo_id": cfg.dataset.repo_id, "root": cfg.dataset.root,
-                    "episodes": [e.index for e in episodes]},
+        "dataset": {
+            "repo_id": cfg.dataset.repo_id,
+            "root": cfg.dataset.root,
+            "episodes": [e.index for e in episodes],
+        },
         "settings": asdict(cfg),
-        "policy": {k: getattr(predictor.policy.config, k) for k in (
-            "conditioning", "pose_denoiser", "pose_num_inference_steps", "pose_condition_on_state")},
+        "policy": {
+            k: getattr(predictor.policy.config, k)
+            for k in ("conditioning", "pose_denoiser", "pose_num_inference_steps", "pose_condition_on_state")
+        },
         "results": results,
         "beats_trivial_on_moving_frames": {
             name: {m: beats_trivial(s, "moving", m) for m in ("translation_mm", "rotation_deg")}
-            for name, s in results.items()},
+            for name, s in results.items()
+        },
     }
     (out / "pose_eval.json").write_text(json.dumps(record, indent=2))
     title = f"{cfg.dataset.repo_id}: {len(episodes)} episodes, {Path(cfg.policy.path)}"
-    (out / "pose_eval.md").write_text(f"# Pose prediction, {title}\n\n" + markdown_tables(results, predictor.horizon))
+    (out / "pose_eval.md").write_text(
+        f"# Pose prediction, {title}\n\n" + markdown_tables(results, predictor.horizon)
+    )
     plot_per_step(curves, out / "pose_eval.png", title)
     return record
 

@@ -52,8 +52,10 @@ def main(cfg: DemosConfig) -> None:
         seed = 0 if cfg.task == "all" and task in PLANNED_TASKS else cfg.seed
         report = generate_demos(task, root, cfg.num_demos, seed, cfg.num_points, cfg.horizon)
         if report.planner:
-            print(f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "
-                  f"control mode {report.planner['conversion']}, {report.planner['seconds_plan_and_convert']:.0f} s")
+            print(
+                f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "
+                f"control mode {report.planner['conversion']}, {report.planner['seconds_plan_and_convert']:.0f} s"
+            )
         print(
             f"{task}: {report.succeeded}/{report.requested} demos from {report.attempted} attempts "
             f"(failed seeds {report.failed_seeds}), mean length {report.mean_length:.1f} steps, "

@@ -22,10 +22,11 @@ from pathlib import Path
 
 import draccus
 
-from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged, wilson_interval
+from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged
 from ..fast_dataset import ENV_VAR
 from ..model_card import build_model_card
 from ..plots import loss_curve, per_seed_strip, pyplot, save_figure, success_bars
+from ..stats import wilson_interval
 from .help_text import documented
 
 logger = logging.getLogger(__name__)
@@ -62,8 +63,13 @@ class QuickstartConfig:
     output_dir: str = "outputs/quickstart"
 
 
-def plot_results(losses: list[tuple[int, float]], successes: list[bool], path: Path, title: str,
-                 seeds: list[int] | None = None) -> Path:
+def plot_results(
+    losses: list[tuple[int, float]],
+    successes: list[bool],
+    path: Path,
+    title: str,
+    seeds: list[int] | None = None,
+) -> Path:
     """One PNG: training loss against step (left), the success rate with its 95 % Wilson interval (middle),
     and the outcome of every evaluation seed (right)."""
     plt = pyplot()
@@ -103,7 +109,9 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     name = cfg.task.split("-")[0].lower()
     run_dir = out / cfg.conditioning
     if run_dir.exists():
-        raise FileExistsError(f"{run_dir} exists (an earlier run); move it away or pass another --output_dir.")
+        raise FileExistsError(
+            f"{run_dir} exists (an earlier run); move it away or pass another --output_dir."
+        )
     run_dir.mkdir(parents=True)
     timings, t_start = {}, time.perf_counter()
 
@@ -114,13 +122,23 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     t0 = time.perf_counter()
     train_dir = run_dir / "train"
     train_cmd = [
-        str(bin_dir / "lerobot-train"), "--policy.type=affordtraj", "--policy.preset=small",
-        f"--policy.conditioning={cfg.conditioning}", f"--dataset.repo_id=local/{name}", f"--dataset.root={data}",
-        f"--steps={cfg.steps}", f"--batch_size={cfg.batch_size}", f"--num_workers={cfg.num_workers}",
-        f"--save_freq={max(cfg.steps // 2, 1)}", "--log_freq=50", f"--output_dir={train_dir}",
-        f"--policy.affordance_memory_path={memory_path}", f"--policy.anchor_camera={meta['camera']}",
+        str(bin_dir / "lerobot-train"),
+        "--policy.type=affordtraj",
+        "--policy.preset=small",
+        f"--policy.conditioning={cfg.conditioning}",
+        f"--dataset.repo_id=local/{name}",
+        f"--dataset.root={data}",
+        f"--steps={cfg.steps}",
+        f"--batch_size={cfg.batch_size}",
+        f"--num_workers={cfg.num_workers}",
+        f"--save_freq={max(cfg.steps // 2, 1)}",
+        "--log_freq=50",
+        f"--output_dir={train_dir}",
+        f"--policy.affordance_memory_path={memory_path}",
+        f"--policy.anchor_camera={meta['camera']}",
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
-        f"--policy.anchor_mode={cfg.anchor_mode}", "--wandb.enable=false",
+        f"--policy.anchor_mode={cfg.anchor_mode}",
+        "--wandb.enable=false",
     ]
     # LeRobot 0.6.1's per-key delta queries dominate training here (fast_dataset.py): use the fast path.
     train_log = run_logged(train_cmd, run_dir / "train.log", env={**os.environ, ENV_VAR: "1"})
@@ -131,9 +149,14 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     t0 = time.perf_counter()
     eval_dir = run_dir / "eval"
     eval_cmd = [
-        str(bin_dir / "lerobot-eval"), f"--policy.path={ckpt}", "--env.type=maniskill", f"--env.task={cfg.task}",
+        str(bin_dir / "lerobot-eval"),
+        f"--policy.path={ckpt}",
+        "--env.type=maniskill",
+        f"--env.task={cfg.task}",
         f"--env.perception={'true' if cfg.anchor_mode == 'perception' and cfg.conditioning != 'dp3' else 'false'}",
-        f"--eval.n_episodes={cfg.eval_episodes}", "--eval.batch_size=1", f"--seed={cfg.eval_seed}",
+        f"--eval.n_episodes={cfg.eval_episodes}",
+        "--eval.batch_size=1",
+        f"--seed={cfg.eval_seed}",
         f"--output_dir={eval_dir}",
     ]
     eval_log = run_logged(eval_cmd, run_dir / "eval.log")
@@ -142,19 +165,40 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     successes = [bool(s) for task in info["per_task"] for s in task["metrics"]["successes"]]
     k, n = sum(successes), len(successes)
     lo, hi = wilson_interval(k, n)
-    plot = plot_results(losses, successes, run_dir / "quickstart.png", f"{cfg.task} {cfg.conditioning}",
-                        seeds=list(range(cfg.eval_seed, cfg.eval_seed + n)))
+    plot = plot_results(
+        losses,
+        successes,
+        run_dir / "quickstart.png",
+        f"{cfg.task} {cfg.conditioning}",
+        seeds=list(range(cfg.eval_seed, cfg.eval_seed + n)),
+    )
     timings["total_s"] = time.perf_counter() - t_start
-    card = write_model_card(ckpt, f"local/{name}", {
-        "task": cfg.task, "successes": k, "episodes": n, "wilson95": [lo, hi],
-        "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1]})
+    card = write_model_card(
+        ckpt,
+        f"local/{name}",
+        {
+            "task": cfg.task,
+            "successes": k,
+            "episodes": n,
+            "wilson95": [lo, hi],
+            "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1],
+        },
+    )
     overlap = set(range(cfg.eval_seed, cfg.eval_seed + n)) & set(meta["demo_seeds"] + meta["failed_seeds"])
     summary = {
-        "config": asdict(cfg), "success_rate": k / max(n, 1), "successes": k, "episodes": n,
-        "wilson95": [lo, hi], "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1],
-        "eval_demo_seed_overlap": sorted(overlap), "final_loss": losses[-1][1] if losses else None,
-        "timings_s": timings, "videos": info["overall"].get("video_paths", [])[:3], "plot": str(plot.resolve()),
-        "checkpoint": str(ckpt.resolve()), "model_card": str(card.resolve()),
+        "config": asdict(cfg),
+        "success_rate": k / max(n, 1),
+        "successes": k,
+        "episodes": n,
+        "wilson95": [lo, hi],
+        "eval_seeds": [cfg.eval_seed, cfg.eval_seed + n - 1],
+        "eval_demo_seed_overlap": sorted(overlap),
+        "final_loss": losses[-1][1] if losses else None,
+        "timings_s": timings,
+        "videos": info["overall"].get("video_paths", [])[:3],
+        "plot": str(plot.resolve()),
+        "checkpoint": str(ckpt.resolve()),
+        "model_card": str(card.resolve()),
         "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -98,9 +98,9 @@ class PolicyTracer:
     def __init__(self, path: str):
         from lerobot.policies.factory import make_pre_post_processors
 
-        from ..affordance.anchor_step import AffordTrajAnchorStep
         from ..modeling_affordtraj import AffordTrajPolicy
-        from ..processor_affordtraj import AffordTrajGeometryNormalizerStep
+        from ..processors.anchor_step import AffordTrajAnchorStep
+        from ..processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
 
         self.policy = AffordTrajPolicy.from_pretrained(path).eval()
         self.pre, self.post = make_pre_post_processors(self.policy.config, pretrained_path=path)
@@ -133,23 +133,32 @@ def _dataset_frames(cfg: ShowConfig) -> list[np.ndarray]:
         raise ValueError(f"episode {cfg.episode} has {hi - lo} frames; --frame={cfg.frame} is past its end.")
     tracer = PolicyTracer(cfg.policy.path) if cfg.policy.path else None
     images = []
-    for i in (range(lo, hi) if tracer else indices):  # the policy needs the history from the start
+    for i in range(lo, hi) if tracer else indices:  # the policy needs the history from the start
         item = dataset[i]
         ref_c = item.get(OBS_CONTACT_POINT)
         ref_tau = item.get(OBS_AFFORDANCE_TRAJECTORY)
         if ref_tau is None and OBS_OBJECT_POSE_TRAJECTORY in item and ref_c is not None:
-            ref_tau = propagate(item[OBS_OBJECT_POSE_TRAJECTORY], pose_apply(pose_inverse(item[OBS_OBJECT_POSE]), ref_c))
+            ref_tau = propagate(
+                item[OBS_OBJECT_POSE_TRAJECTORY], pose_apply(pose_inverse(item[OBS_OBJECT_POSE]), ref_c)
+            )
         c, tau = ref_c, None
         if tracer is not None:
-            obs = {k: v for k, v in item.items() if k.startswith("observation.") and k not in (OBS_CONTACT_POINT, OBS_TARGET_POSE)}
+            obs = {
+                k: v
+                for k, v in item.items()
+                if k.startswith("observation.") and k not in (OBS_CONTACT_POINT, OBS_TARGET_POSE)
+            }
             obs = {k: v.unsqueeze(0) for k, v in obs.items()}
             obs["observation.episode_step"] = torch.tensor([[float(i - lo)]])
             _, c, tau = tracer.step({**obs, "task": [item["task"]]})
         if i in indices:
             images.append(
                 draw_affordance(
-                    item[OBS_POINTCLOUD].numpy(), None if c is None else np.asarray(c), tau,
-                    None if ref_tau is None else np.asarray(ref_tau), title=f"ep {cfg.episode} t {i - lo}",
+                    item[OBS_POINTCLOUD].numpy(),
+                    None if c is None else np.asarray(c),
+                    tau,
+                    None if ref_tau is None else np.asarray(ref_tau),
+                    title=f"ep {cfg.episode} t {i - lo}",
                 )
             )
     return images
@@ -185,7 +194,9 @@ def _env_frames(cfg: ShowConfig) -> list[np.ndarray]:
 def main(cfg: ShowConfig) -> None:
     logging.basicConfig(level=logging.INFO)
     if (cfg.dataset.repo_id is None) == (cfg.env.type is None):
-        raise ValueError("give exactly one of --dataset.repo_id (dataset frames) or --env.type (an eval episode).")
+        raise ValueError(
+            "give exactly one of --dataset.repo_id (dataset frames) or --env.type (an eval episode)."
+        )
     if not (cfg.output.endswith(".png") or cfg.output.endswith(".mp4")):
         raise ValueError(f"--output must end in .png or .mp4, got {cfg.output!r}.")
     images = _dataset_frames(cfg) if cfg.dataset.repo_id else _env_frames(cfg)

@@ -62,7 +62,9 @@ class PinholeCamera:
                 f"(camera -> base); missing {err}."
             ) from err
         if not record.get("depth_aligned_to_color", True):
-            raise ValueError(f"{source}: depth was not aligned to colour; record with align_depth_to_color=true.")
+            raise ValueError(
+                f"{source}: depth was not aligned to colour; record with align_depth_to_color=true."
+            )
         return cls(k, ext)
 
     @property
@@ -144,4 +146,3 @@ def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
         raise ValueError(f"depth must be (H, W) or (H, W, 1) metres; got shape {depth.shape}.")
     valid = np.isfinite(depth) & (depth > 0)
     return np.where(valid, np.clip(np.round(depth * 1000.0), 0, 65535), 0).astype(np.uint16)
-

@@ -32,7 +32,9 @@ def farthest_point_sample(xyz: np.ndarray, n: int, start_index: int = 0) -> np.n
     try:
         import fpsample
     except ImportError:  # pragma: no cover - exercised by the torch test directly
-        return farthest_point_sample_torch(torch.from_numpy(np.ascontiguousarray(xyz)), n, start_index).numpy()
+        return farthest_point_sample_torch(
+            torch.from_numpy(np.ascontiguousarray(xyz)), n, start_index
+        ).numpy()
     pts = np.ascontiguousarray(xyz, dtype=np.float32)
     return np.asarray(fpsample.fps_sampling(pts, n, start_idx=start_index), dtype=np.int64)
 
@@ -100,7 +102,9 @@ def prepare_point_cloud(
     else:
         rgb = np.asarray(rgb)
         if rgb.reshape(-1, 3).shape[0] != m:
-            raise ValueError(f"prepare_point_cloud: `rgb` has {rgb.reshape(-1, 3).shape[0]} rows, `xyz` has {m}.")
+            raise ValueError(
+                f"prepare_point_cloud: `rgb` has {rgb.reshape(-1, 3).shape[0]} rows, `xyz` has {m}."
+            )
         colours = rgb.reshape(-1, 3).astype(np.float32)
         if np.issubdtype(rgb.dtype, np.integer):
             colours /= 255.0
@@ -114,7 +118,9 @@ def prepare_point_cloud(
     if valid_mask is not None:
         valid_mask = np.asarray(valid_mask, dtype=bool).reshape(-1)
         if valid_mask.shape[0] != m:
-            raise ValueError(f"prepare_point_cloud: `valid_mask` has {valid_mask.shape[0]} entries, `xyz` has {m}.")
+            raise ValueError(
+                f"prepare_point_cloud: `valid_mask` has {valid_mask.shape[0]} entries, `xyz` has {m}."
+            )
         keep &= valid_mask
         stages.append(("valid_mask", int(keep.sum())))
     if (workspace_min is None) != (workspace_max is None):
@@ -132,7 +138,9 @@ def prepare_point_cloud(
             raise ValueError("prepare_point_cloud: `keep_segmentation_ids` needs `segmentation`.")
         seg = np.asarray(segmentation).reshape(-1)
         if seg.shape[0] != m:
-            raise ValueError(f"prepare_point_cloud: `segmentation` has {seg.shape[0]} entries, `xyz` has {m}.")
+            raise ValueError(
+                f"prepare_point_cloud: `segmentation` has {seg.shape[0]} entries, `xyz` has {m}."
+            )
         keep &= np.isin(seg, np.asarray(list(keep_segmentation_ids)))
         stages.append(("segmentation ids", int(keep.sum())))
 
@@ -156,9 +164,15 @@ def prepare_point_cloud(
                 reserved.append(members[farthest_point_sample(points[members, :3], take)])
         reserved = np.concatenate(reserved) if reserved else np.zeros(0, np.int64)
         if reserved.size > num_points:
-            raise ValueError(f"prepare_point_cloud: segment quotas ({reserved.size}) exceed num_points={num_points}.")
+            raise ValueError(
+                f"prepare_point_cloud: segment quotas ({reserved.size}) exceed num_points={num_points}."
+            )
         rest = np.setdiff1d(np.arange(idx.size), reserved)
-        fill = rest[farthest_point_sample(points[rest, :3], num_points - reserved.size)] if num_points > reserved.size else rest[:0]
+        fill = (
+            rest[farthest_point_sample(points[rest, :3], num_points - reserved.size)]
+            if num_points > reserved.size
+            else rest[:0]
+        )
         chosen = np.concatenate([reserved, fill])
     elif idx.size >= num_points:
         chosen = farthest_point_sample(points[:, :3], num_points)
@@ -169,7 +183,9 @@ def prepare_point_cloud(
             sparse_warning_level(_RESAMPLED_CLOUDS),
             "prepare_point_cloud: only %d valid points for num_points=%d; resampling with replacement "
             "(%d such clouds in this process, warned at the 1st, 10th, 100th ...).",
-            idx.size, num_points, _RESAMPLED_CLOUDS,
+            idx.size,
+            num_points,
+            _RESAMPLED_CLOUDS,
         )
         rng = np.random.default_rng(seed)
         extra = rng.integers(0, idx.size, size=num_points - idx.size)

@@ -57,9 +57,15 @@ def quat_to_matrix(q: Tensor) -> Tensor:
     w, x, y, z = q.unbind(-1)
     return torch.stack(
         [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
+            1 - 2 * (y * y + z * z),
+            2 * (x * y - w * z),
+            2 * (x * z + w * y),
+            2 * (x * y + w * z),
+            1 - 2 * (x * x + z * z),
+            2 * (y * z - w * x),
+            2 * (x * z - w * y),
+            2 * (y * z + w * x),
+            1 - 2 * (x * x + y * y),
         ],
         dim=-1,
     ).reshape(*q.shape[:-1], 3, 3)
@@ -162,10 +168,12 @@ def constant_velocity(history: Tensor, horizon: int) -> Tensor:
     return torch.cat([t, quat_canonical(q)], dim=-1)
 
 
-def perturb_poses(poses: Tensor, translation_std: float, rotation_std_deg: float,
-                  generator: torch.Generator | None = None) -> Tensor:
+def perturb_poses(
+    poses: Tensor, translation_std: float, rotation_std_deg: float, generator: torch.Generator | None = None
+) -> Tensor:
     """Poses (..., 7) with per-axis Gaussian translation noise (std `translation_std`, the poses' units) and
     a rotation of Gaussian angle (std `rotation_std_deg`) about a uniformly random axis, independent per pose."""
+
     def randn(*shape):
         return torch.randn(*shape, generator=generator, dtype=poses.dtype).to(poses.device)
 

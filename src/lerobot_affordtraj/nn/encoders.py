@@ -64,7 +64,14 @@ class AffordTrajTrajectoryEncoder(nn.Module):
     """
 
     def __init__(
-        self, in_dim: int, length: int, d_model: int, num_layers: int, num_heads: int, ff_dim: int, dropout: float
+        self,
+        in_dim: int,
+        length: int,
+        d_model: int,
+        num_layers: int,
+        num_heads: int,
+        ff_dim: int,
+        dropout: float,
     ):
         super().__init__()
         self.embed = nn.Linear(in_dim, d_model)

@@ -56,18 +56,31 @@ class PoseDenoiserMLP(nn.Module):
         step_embed_dim: Width of the sinusoidal diffusion-step embedding.
     """
 
-    def __init__(self, horizon: int, dim: int, cond_dim: int, hidden_dim: int = 256, num_blocks: int = 3,
-                 step_embed_dim: int = 64):
+    def __init__(
+        self,
+        horizon: int,
+        dim: int,
+        cond_dim: int,
+        hidden_dim: int = 256,
+        num_blocks: int = 3,
+        step_embed_dim: int = 64,
+    ):
         super().__init__()
         self.horizon, self.dim = horizon, dim
         self.step_embed = nn.Sequential(
-            DiffusionSinusoidalPosEmb(step_embed_dim), nn.Linear(step_embed_dim, 4 * step_embed_dim), nn.Mish(),
+            DiffusionSinusoidalPosEmb(step_embed_dim),
+            nn.Linear(step_embed_dim, 4 * step_embed_dim),
+            nn.Mish(),
             nn.Linear(4 * step_embed_dim, step_embed_dim),
         )
         self.inp = nn.Linear(horizon * dim + cond_dim + step_embed_dim, hidden_dim)
         self.blocks = nn.ModuleList(
-            nn.Sequential(nn.LayerNorm(hidden_dim), nn.Linear(hidden_dim, hidden_dim), nn.Mish(),
-                          nn.Linear(hidden_dim, hidden_dim))
+            nn.Sequential(
+                nn.LayerNorm(hidden_dim),
+                nn.Linear(hidden_dim, hidden_dim),
+                nn.Mish(),
+                nn.Linear(hidden_dim, hidden_dim),
+            )
             for _ in range(num_blocks)
         )
         self.out = nn.Sequential(nn.LayerNorm(hidden_dim), nn.Linear(hidden_dim, horizon * dim))
@@ -131,15 +144,21 @@ class PoseTrajectoryDiffusion(nn.Module):
         from diffusers.schedulers.scheduling_ddim import DDIMScheduler
 
         if history < 2:
-            raise ValueError(f"the pose model needs a history of at least 2 poses (its velocity), got {history}.")
+            raise ValueError(
+                f"the pose model needs a history of at least 2 poses (its velocity), got {history}."
+            )
         if denoiser not in DENOISERS:
             raise ValueError(f"pose denoiser must be one of {DENOISERS}, got {denoiser!r}.")
         if rotation_reference not in ROTATION_REFERENCES:
-            raise ValueError(f"rotation_reference must be one of {ROTATION_REFERENCES}, got {rotation_reference!r}.")
+            raise ValueError(
+                f"rotation_reference must be one of {ROTATION_REFERENCES}, got {rotation_reference!r}."
+            )
         # Persistent, so the weights say which reference they were trained with; checkpoints written before
         # the option lack it and load as "velocity" (what they used), see `_fill_rotation_reference`.
-        self.register_buffer("rotation_reference_code",
-                             torch.tensor(ROTATION_REFERENCES.index(rotation_reference), dtype=torch.long))
+        self.register_buffer(
+            "rotation_reference_code",
+            torch.tensor(ROTATION_REFERENCES.index(rotation_reference), dtype=torch.long),
+        )
         self._register_load_state_dict_pre_hook(self._fill_rotation_reference)
         self.history, self.horizon, self.extra_cond_dim = history, horizon, extra_cond_dim
         self.num_inference_steps = num_inference_steps
@@ -161,8 +180,9 @@ class PoseTrajectoryDiffusion(nn.Module):
                 global_cond_dim=cond_dim,
             )
         else:
-            self.denoiser = PoseDenoiserMLP(horizon, RESIDUAL_DIM, cond_dim, mlp_hidden_dim, mlp_num_blocks,
-                                            step_embed_dim)
+            self.denoiser = PoseDenoiserMLP(
+                horizon, RESIDUAL_DIM, cond_dim, mlp_hidden_dim, mlp_num_blocks, step_embed_dim
+            )
         self.scheduler = DDIMScheduler(
             num_train_timesteps=num_train_timesteps,
             beta_schedule=beta_schedule,
@@ -183,8 +203,10 @@ class PoseTrajectoryDiffusion(nn.Module):
     def _fill_rotation_reference(state_dict, prefix, *args, **kwargs) -> None:
         key = prefix + "rotation_reference_code"
         if key not in state_dict:
-            logger.info("pose model weights without rotation_reference_code (saved before the option): "
-                        "their rotation residual is taken from constant velocity ('velocity').")
+            logger.info(
+                "pose model weights without rotation_reference_code (saved before the option): "
+                "their rotation residual is taken from constant velocity ('velocity')."
+            )
             state_dict[key] = torch.tensor(ROTATION_REFERENCES.index("velocity"), dtype=torch.long)
 
     def reference(self, history: Tensor) -> Tensor:
@@ -222,8 +244,10 @@ class PoseTrajectoryDiffusion(nn.Module):
         if not self.noise_flag:
             return history, torch.zeros(history.shape[0], dtype=torch.bool, device=history.device)
         if not torch.isfinite(self.metres_per_unit):
-            raise ValueError("pose history noise is set but the pose model does not know the poses' unit "
-                             "(metres_per_unit); build the policy with the dataset stats (make_policy does).")
+            raise ValueError(
+                "pose history noise is set but the pose model does not know the poses' unit "
+                "(metres_per_unit); build the policy with the dataset stats (make_policy does)."
+            )
         noisy = perturb_poses(history, mm / 1000.0 / float(self.metres_per_unit), deg)
         pick = torch.rand(history.shape[0], device=history.device) < prob
         return torch.where(pick[:, None, None], noisy, history), pick
@@ -238,14 +262,17 @@ class PoseTrajectoryDiffusion(nn.Module):
         if self.extra_cond_dim:
             if extra_cond is None or extra_cond.shape != (history.shape[0], self.extra_cond_dim):
                 got = None if extra_cond is None else tuple(extra_cond.shape)
-                raise ValueError(f"the pose model needs an extra condition of shape (B, {self.extra_cond_dim}), "
-                                 f"got {got}.")
+                raise ValueError(
+                    f"the pose model needs an extra condition of shape (B, {self.extra_cond_dim}), got {got}."
+                )
             parts.append(extra_cond)
         return torch.cat(parts, dim=-1)
 
     def _check_history(self, history: Tensor) -> None:
         if history.ndim != 3 or history.shape[1:] != (self.history, 7):
-            raise ValueError(f"pose history has shape {tuple(history.shape)}, expected (B, {self.history}, 7).")
+            raise ValueError(
+                f"pose history has shape {tuple(history.shape)}, expected (B, {self.history}, 7)."
+            )
         if not torch.isfinite(history).all():
             raise ValueError("pose history contains NaN/inf: the object pose tracker lost the object.")
         norms = history[..., 3:].norm(dim=-1)
@@ -257,8 +284,14 @@ class PoseTrajectoryDiffusion(nn.Module):
 
     # Training and sampling -----------------------------------------------------------------------------
 
-    def compute_loss(self, history: Tensor, future: Tensor, future_mask: Tensor | None = None,
-                     extra_cond: Tensor | None = None, repeats: int = 1) -> Tensor:
+    def compute_loss(
+        self,
+        history: Tensor,
+        future: Tensor,
+        future_mask: Tensor | None = None,
+        extra_cond: Tensor | None = None,
+        repeats: int = 1,
+    ) -> Tensor:
         """eq:traj_loss: MSE between injected and predicted noise over the valid future steps.
 
         Args:
@@ -279,8 +312,11 @@ class PoseTrajectoryDiffusion(nn.Module):
             history, noisy = self._noisy_history(history)
         else:
             noisy = torch.zeros(history.shape[0], dtype=torch.bool, device=history.device)
-        mask = torch.ones(future.shape[:2], dtype=torch.bool, device=future.device) if future_mask is None \
+        mask = (
+            torch.ones(future.shape[:2], dtype=torch.bool, device=future.device)
+            if future_mask is None
             else future_mask.to(torch.bool)
+        )
         raw = self.residuals(future, self.reference(history))
         if self.training:
             self._fit_scale(raw, mask)
@@ -294,8 +330,14 @@ class PoseTrajectoryDiffusion(nn.Module):
         return (err * weight).sum() / weight.sum().clamp_min(1.0)
 
     @torch.no_grad()
-    def sample(self, history: Tensor, noise: Tensor | None = None, generator: torch.Generator | None = None,
-               extra_cond: Tensor | None = None, noisy_history: bool = False) -> Tensor:
+    def sample(
+        self,
+        history: Tensor,
+        noise: Tensor | None = None,
+        generator: torch.Generator | None = None,
+        extra_cond: Tensor | None = None,
+        noisy_history: bool = False,
+    ) -> Tensor:
         """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM.
 
         Args:
@@ -307,8 +349,11 @@ class PoseTrajectoryDiffusion(nn.Module):
         flag = torch.full((history.shape[0],), noisy_history, dtype=torch.bool, device=history.device)
         cond = self._condition(history, extra_cond, flag)
         shape = (history.shape[0], self.horizon, RESIDUAL_DIM)
-        x = noise[..., :RESIDUAL_DIM] if noise is not None else torch.randn(shape, generator=generator,
-                                                                            dtype=cond.dtype)
+        x = (
+            noise[..., :RESIDUAL_DIM]
+            if noise is not None
+            else torch.randn(shape, generator=generator, dtype=cond.dtype)
+        )
         x = x.to(device=cond.device, dtype=cond.dtype)
         self.scheduler.set_timesteps(self.num_inference_steps)
         for t in self.scheduler.timesteps:

@@ -331,7 +331,9 @@ class IcpPoseTrackerConfig(PoseTrackerConfig):
             self.estimation in ("auto", "point_to_plane", "point_to_point"),
             f"{owner}.estimation must be 'auto', 'point_to_plane' or 'point_to_point', got {self.estimation!r}.",
         )
-        _require(0 < self.planar_ratio < 1, f"{owner}.planar_ratio must be in (0, 1), got {self.planar_ratio}.")
+        _require(
+            0 < self.planar_ratio < 1, f"{owner}.planar_ratio must be in (0, 1), got {self.planar_ratio}."
+        )
         _check_positive(
             owner,
             voxel_size_m=self.voxel_size_m,

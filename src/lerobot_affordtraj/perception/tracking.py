@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..affordance.anchor import RGBDView
+from ..geometry.camera import RGBDView
 from ..geometry.se3 import matrix_to_pose
 from .configs import FoundationPoseTrackerConfig, IcpPoseTrackerConfig, PoseTrackerConfig
 from .errors import TrackingLostError

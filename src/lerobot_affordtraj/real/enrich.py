@@ -17,7 +17,7 @@ segmentation id 1), intrinsics and extrinsics, the contact label and the pose: t
 perception settings and camera calibration (what `--policy.rgbd_perception_path` reads, so that the
 rollout preprocessor repeats exactly this processing), and the per-episode report.
 
-Labels: the object's pose comes from `real.rgbd_perception` (segment by prompt, track by ICP); the target
+Labels: the object's pose comes from `perception.rgbd_perception` (segment by prompt, track by ICP); the target
 frame is the object's first-frame pose, or the pose of a second tracked object (`target_prompt`); the
 contact label is the TCP position at the first step the gripper is commanded closed (`gripper.pos` action
 above `grasp_threshold`), carried with the object (`affordance.labels`). Episodes where the object is
@@ -41,71 +41,13 @@ from ..constants import (
 )
 from ..dataset_features import affordtraj_features, memory_features
 from ..geometry.camera import PinholeCamera, depth_to_millimetres
+from ..perception.rgbd_perception import OBJECT_ID, PerceptionSettings
 from ..progress import progress, quiet_dataset_writes
 from ..robots.common import GRIPPER_NAME, TCP_POSITION_NAMES
-from .rgbd_perception import OBJECT_ID, RgbdPerception
 
 logger = logging.getLogger(__name__)
 
 ENRICH_META_FILE = "affordtraj_enrich.json"
-
-
-@dataclass
-class PerceptionSettings:
-    """What the enrichment (and later the rollout preprocessor) does with each frame.
-
-    Args:
-        camera: Robot camera name (`observation.images.<camera>` and `<camera>_depth`).
-        prompt: The manipulated object, for the segmenter.
-        target_prompt: A second object whose pose is the target frame (two-object tasks); None: the
-            manipulated object's first-frame pose.
-        segmenter: `perception.SegmenterConfig` as a dict (`{"type": "tabletop", ...}`).
-        tracker: `perception.PoseTrackerConfig` as a dict (`{"type": "icp", ...}`).
-        num_points: N of the cloud.
-        object_point_fraction: Share of N reserved for the object's points.
-        workspace_min, workspace_max: Crop box, robot base frame (m).
-        track_radius_m: See `RgbdPerception`.
-        camera_record: The camera's calibration record (intrinsics, extrinsics, ...).
-    """
-
-    camera: str
-    prompt: str
-    target_prompt: str | None = None
-    segmenter: dict = field(default_factory=lambda: {"type": "tabletop"})
-    tracker: dict = field(default_factory=lambda: {"type": "icp"})
-    num_points: int = 512
-    object_point_fraction: float = 0.25
-    workspace_min: tuple[float, float, float] = (-1.0, -1.0, -0.05)
-    workspace_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    track_radius_m: float = 0.15
-    camera_record: dict = field(default_factory=dict)
-
-    def perception(self, prompt: str | None = None) -> RgbdPerception:
-        """A fresh `RgbdPerception` for `prompt` (default: the manipulated object's)."""
-        return RgbdPerception(
-            PinholeCamera.from_record(self.camera_record, f"camera {self.camera!r}"),
-            prompt or self.prompt,
-            segmenter=_choice("segmenter", self.segmenter),
-            tracker=_choice("tracker", self.tracker),
-            num_points=self.num_points,
-            object_point_fraction=self.object_point_fraction,
-            workspace_min=tuple(self.workspace_min),
-            workspace_max=tuple(self.workspace_max),
-            track_radius_m=self.track_radius_m,
-        )
-
-
-def _choice(kind: str, value: dict):
-    """`{"type": name, **fields}` → the registered perception config (draccus choice)."""
-    from ..perception import PoseTrackerConfig, SegmenterConfig
-
-    base = SegmenterConfig if kind == "segmenter" else PoseTrackerConfig
-    value = dict(value)
-    name = value.pop("type", None)
-    known = sorted(base.get_known_choices())
-    if name not in known:
-        raise ValueError(f"{kind}.type={name!r} is not a known {kind}; use one of {known}.")
-    return base.get_choice_class(name)(**value)
 
 
 @dataclass
@@ -153,7 +95,9 @@ def enrich_dataset(
     out_root, memory_root = Path(out_root), Path(f"{out_root}_memory")
     for path in (out_root, memory_root):
         if path.exists():
-            raise FileExistsError(f"{path} exists; affordtraj-enrich never writes into an existing directory.")
+            raise FileExistsError(
+                f"{path} exists; affordtraj-enrich never writes into an existing directory."
+            )
     src = LeRobotDataset(repo_id, root=root)
     keys = CameraKeys(settings.camera)
     depth_key = keys.image_depth
@@ -173,20 +117,31 @@ def enrich_dataset(
     state_names = list(src.meta.features[OBS_STATE]["names"])
     action_names = list(src.meta.features[ACTION]["names"])
     tcp_cols = _require_names(
-        state_names, TCP_POSITION_NAMES, "observation.state",
+        state_names,
+        TCP_POSITION_NAMES,
+        "observation.state",
         "contact labels need the TCP position: record with a follower that reports tcp_x.pos ... tcp_z.pos.",
     )
-    (grip_col,) = _require_names(action_names, [GRIPPER_NAME], "action", "the contact label needs the gripper command.")
+    (grip_col,) = _require_names(
+        action_names, [GRIPPER_NAME], "action", "the contact label needs the gripper command."
+    )
     keep = _state_columns(state_names)
     h, w = src.meta.features[keys.image]["shape"][:2]
     features = affordtraj_features(settings.num_points, [state_names[i] for i in keep], action_names, horizon)
     out_repo_id = out_repo_id or f"{repo_id}_affordtraj"
     out = LeRobotDataset.create(out_repo_id, fps=src.fps, features=features, root=out_root, use_videos=False)
     memory = LeRobotDataset.create(
-        f"{out_repo_id}_memory", fps=src.fps, features=memory_features(settings.camera, h, w), root=memory_root, use_videos=False
+        f"{out_repo_id}_memory",
+        fps=src.fps,
+        features=memory_features(settings.camera, h, w),
+        root=memory_root,
+        use_videos=False,
     )
     camera = PinholeCamera.from_record(settings.camera_record, f"camera {settings.camera!r}")
-    obj, target = settings.perception(), (settings.perception(settings.target_prompt) if settings.target_prompt else None)
+    obj, target = (
+        settings.perception(),
+        (settings.perception(settings.target_prompt) if settings.target_prompt else None),
+    )
     report, t0 = EnrichReport(episodes=src.meta.total_episodes), time.perf_counter()
     episode_index = np.asarray(src.hf_dataset["episode_index"])
     with quiet_dataset_writes():  # each save_episode draws two `datasets` Map bars
@@ -222,7 +177,9 @@ def enrich_dataset(
             actions = np.stack([f["action"] for f in frames])
             closing = np.flatnonzero(actions[:, grip_col] > grasp_threshold)
             if closing.size == 0:
-                report.skipped[ep] = f"the gripper is never commanded closed ({GRIPPER_NAME} > {grasp_threshold})"
+                report.skipped[ep] = (
+                    f"the gripper is never commanded closed ({GRIPPER_NAME} > {grasp_threshold})"
+                )
                 logger.warning("affordtraj-enrich: episode %d skipped: %s", ep, report.skipped[ep])
                 continue
             k = int(closing[0])
@@ -230,17 +187,32 @@ def enrich_dataset(
             contacts = object_fixed_contacts(poses, frames[k]["state"][tcp_cols], k)
             targets = None if target is None else [f["target"] for f in frames]
             labelled = label_frames(
-                [f["cloud"] for f in frames], [f["state"][keep] for f in frames], poses, poses[:, :3], actions,
-                contacts, horizon, target_poses=targets,
+                [f["cloud"] for f in frames],
+                [f["state"][keep] for f in frames],
+                poses,
+                poses[:, :3],
+                actions,
+                contacts,
+                horizon,
+                target_poses=targets,
             )
             for frame, f in zip(labelled, frames, strict=True):
                 out.add_frame({**frame, "task": f["task"]})
             out.save_episode()
             segmentation = np.where(first["mask"], OBJECT_ID, 0)
-            memory.add_frame(memory_frame(
-                settings.camera, first["rgb"], depth_to_millimetres(first["depth"]), segmentation,
-                camera.intrinsics, camera.cam_to_world, contacts[0], frames[0]["pose"], frames[0]["task"],
-            ))
+            memory.add_frame(
+                memory_frame(
+                    settings.camera,
+                    first["rgb"],
+                    depth_to_millimetres(first["depth"]),
+                    segmentation,
+                    camera.intrinsics,
+                    camera.cam_to_world,
+                    contacts[0],
+                    frames[0]["pose"],
+                    frames[0]["task"],
+                )
+            )
             memory.save_episode()
             report.written += 1
             report.frames += len(frames)

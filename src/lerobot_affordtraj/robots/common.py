@@ -36,7 +36,9 @@ def make_follower_cameras(robot: str, camera_configs: dict) -> dict:
     for name, camera in cameras.items():
         if not getattr(camera, "use_rgb", True):
             raise ValueError(f"{robot}: camera {name!r} must stream colour (`use_rgb=true`).")
-        if uses_depth(camera_configs[name]) and not (hasattr(camera, "read_rgbd") or hasattr(camera, "read_latest_depth")):
+        if uses_depth(camera_configs[name]) and not (
+            hasattr(camera, "read_rgbd") or hasattr(camera, "read_latest_depth")
+        ):
             raise ValueError(
                 f"{robot}: camera {name!r} has `use_depth=true` but its class {type(camera).__name__} reads no "
                 "depth (no `read_rgbd` / `read_latest_depth`); use a depth camera type or turn depth off."

@@ -54,7 +54,9 @@ class SafeJointCommand:
                 )
         lo, hi, step = (np.asarray(v, dtype=np.float64) for v in (self.lower, self.upper, self.max_step))
         if np.any(~np.isfinite(lo)) or np.any(~np.isfinite(hi)) or np.any(lo >= hi):
-            raise ValueError(f"{self.robot}: joint limits need finite lower < upper, got lower={lo}, upper={hi}.")
+            raise ValueError(
+                f"{self.robot}: joint limits need finite lower < upper, got lower={lo}, upper={hi}."
+            )
         if np.any(np.isnan(step)) or np.any(step <= 0):
             raise ValueError(f"{self.robot}: `max_step` must be > 0 (inf for no cap), got {step}.")
 

@@ -16,6 +16,7 @@ Success: the end effector within `success_radius` of the contact point.
 """
 
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -46,10 +47,15 @@ class SyntheticReachEnv(gym.Env):
         success_radius: Success distance (m).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 20}
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": 20}
 
-    def __init__(self, num_points: int = 64, episode_length: int = 24, camera: bool = True,
-                 success_radius: float = 0.01):
+    def __init__(
+        self,
+        num_points: int = 64,
+        episode_length: int = 24,
+        camera: bool = True,
+        success_radius: float = 0.01,
+    ):
         self.num_points, self._max_episode_steps, self.camera = num_points, episode_length, camera
         self.success_radius = success_radius
         self.task = self.task_description = SYNTHETIC_TASK
@@ -96,14 +102,18 @@ class SyntheticReachEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.scene = SyntheticScene.sample(np.random.default_rng(seed) if seed is not None else self.np_random)
+        self.scene = SyntheticScene.sample(
+            np.random.default_rng(seed) if seed is not None else self.np_random
+        )
         self.t, self.ee = 0, self.scene.ee0.copy()
         return self._obs(), {"is_success": False}
 
     def step(self, action):
         action = np.asarray(action, np.float32).reshape(-1)
         if action.shape != (len(ACTION_NAMES),) or not np.isfinite(action).all():
-            raise ValueError(f"action must be {len(ACTION_NAMES)} finite values {ACTION_NAMES}, got {action}.")
+            raise ValueError(
+                f"action must be {len(ACTION_NAMES)} finite values {ACTION_NAMES}, got {action}."
+            )
         self.ee = self.ee + np.clip(action[:3], -MAX_STEP, MAX_STEP)
         self.t += 1
         success = bool(np.linalg.norm(self.ee - self.scene.contact(self.t)) < self.success_radius)
@@ -145,7 +155,10 @@ class SyntheticEnvConfig(EnvConfig):
             }
         if not self.features_map:
             self.features_map = {
-                "pointcloud": OBS_POINTCLOUD, "agent_pos": OBS_STATE, "object_pose": OBS_OBJECT_POSE, ACTION: ACTION,
+                "pointcloud": OBS_POINTCLOUD,
+                "agent_pos": OBS_STATE,
+                "object_pose": OBS_OBJECT_POSE,
+                ACTION: ACTION,
             }
 
     @property

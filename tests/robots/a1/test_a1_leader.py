@@ -9,21 +9,23 @@ import pytest
 
 pytest.importorskip("lerobot_teleoperator_galaxea_a1_so_leader")
 
-from lerobot.motors.feetech import FeetechMotorsBus  # noqa: E402
-from lerobot.teleoperators.config import TeleoperatorConfig  # noqa: E402
-from lerobot.teleoperators.utils import make_teleoperator_from_config  # noqa: E402
-from lerobot_teleoperator_galaxea_a1_so_leader import GalaxeaA1SOLeader  # noqa: E402
+from lerobot.motors.feetech import FeetechMotorsBus
+from lerobot.teleoperators.config import TeleoperatorConfig
+from lerobot.teleoperators.utils import make_teleoperator_from_config
+from lerobot_teleoperator_galaxea_a1_so_leader import GalaxeaA1SOLeader
 
-from lerobot_affordtraj.robots.affordtraj_a1.config_affordtraj_a1 import ACTION_NAMES  # noqa: E402
-from lerobot_affordtraj.teleoperators import AffordTrajA1LeaderConfig  # noqa: E402
-from lerobot_affordtraj.teleoperators.affordtraj_a1_leader.affordtraj_a1_leader import AffordTrajA1Leader  # noqa: E402
+from lerobot_affordtraj.robots.affordtraj_a1.config_affordtraj_a1 import ACTION_NAMES
+from lerobot_affordtraj.teleoperators import AffordTrajA1LeaderConfig
+from lerobot_affordtraj.teleoperators.affordtraj_a1_leader.affordtraj_a1_leader import AffordTrajA1Leader
 
 LEADER_MOTORS = [f"joint{i}" for i in range(6)] + ["gripper"]
 
 
 def leader_with_bus(tmp_path, degrees, gripper, **overrides):
     """An `affordtraj_a1_leader` whose published leader reads `degrees` (6) and `gripper` (0..100)."""
-    cfg = AffordTrajA1LeaderConfig(id="test", calibration_dir=tmp_path / "cal", port="/dev/ttyFAKE0", **overrides)
+    cfg = AffordTrajA1LeaderConfig(
+        id="test", calibration_dir=tmp_path / "cal", port="/dev/ttyFAKE0", **overrides
+    )
     teleop = make_teleoperator_from_config(cfg)
     bus = mock.create_autospec(FeetechMotorsBus, instance=True)
     bus.is_connected = False
@@ -58,8 +60,13 @@ def test_maps_degrees_and_gripper_range(tmp_path):
     signs, offsets = [1, -1, 1, 1, -1, 1], [0.0, 0.5, -1.0, 0.0, 0.0, 0.25]
     degrees = [10, 20, -30, 0, 45, -90]
     teleop, bus = leader_with_bus(
-        tmp_path, degrees, 75, joint_signs=signs, joint_offsets_rad=offsets,
-        gripper_open_value=100, gripper_closed_value=20,
+        tmp_path,
+        degrees,
+        75,
+        joint_signs=signs,
+        joint_offsets_rad=offsets,
+        gripper_open_value=100,
+        gripper_closed_value=20,
     )
     teleop.connect()
     assert teleop.is_connected
@@ -73,7 +80,9 @@ def test_maps_degrees_and_gripper_range(tmp_path):
     assert not teleop.is_connected
 
 
-@pytest.mark.parametrize(("reading", "expected"), [(-5.0, 0.0), (0.0, 0.0), (50.0, 0.5), (100.0, 1.0), (130.0, 1.0)])
+@pytest.mark.parametrize(
+    ("reading", "expected"), [(-5.0, 0.0), (0.0, 0.0), (50.0, 0.5), (100.0, 1.0), (130.0, 1.0)]
+)
 def test_gripper_is_clipped_to_unit_range(tmp_path, reading, expected):
     teleop, _ = leader_with_bus(tmp_path, [0] * 6, reading)
     teleop.connect()
@@ -123,8 +132,9 @@ def test_leader_drives_the_a1_follower(tmp_path, runtime, connect):
         teleop.disconnect()
     assert sent == pytest.approx(action)
     assert sent["gripper.pos"] == 1.0
-    np.testing.assert_allclose([sent[f"joint_{i}.pos"] for i in range(1, 7)],
-                               np.asarray(home) + np.radians(degrees), atol=1e-9)
+    np.testing.assert_allclose(
+        [sent[f"joint_{i}.pos"] for i in range(1, 7)], np.asarray(home) + np.radians(degrees), atol=1e-9
+    )
     assert len(runtime.commands) == 1
 
 
@@ -137,10 +147,17 @@ def test_documented_cli_flags_parse():
     class Cli:
         teleop: TeleoperatorConfig
 
-    cli = draccus.parse(Cli, args=[
-        "--teleop.type=affordtraj_a1_leader", "--teleop.id=a1_leader", "--teleop.port=/dev/serial/by-id/leader",
-        "--teleop.joint_signs=[1,-1,1,1,1,1]", "--teleop.joint_offsets_rad=[0,0.1,0,0,0,0]",
-        "--teleop.gripper_open_value=0", "--teleop.gripper_closed_value=100",
-    ])
+    cli = draccus.parse(
+        Cli,
+        args=[
+            "--teleop.type=affordtraj_a1_leader",
+            "--teleop.id=a1_leader",
+            "--teleop.port=/dev/serial/by-id/leader",
+            "--teleop.joint_signs=[1,-1,1,1,1,1]",
+            "--teleop.joint_offsets_rad=[0,0.1,0,0,0,0]",
+            "--teleop.gripper_open_value=0",
+            "--teleop.gripper_closed_value=100",
+        ],
+    )
     assert isinstance(cli.teleop, AffordTrajA1LeaderConfig)
     assert cli.teleop.joint_signs == [1, -1, 1, 1, 1, 1] and cli.teleop.joint_offsets_rad[1] == 0.1

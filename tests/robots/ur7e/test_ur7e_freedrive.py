@@ -83,12 +83,16 @@ def test_hand_guided_recording_cycle(teleop, commands, make_robot, control, fake
     wait_for(lambda: t.get_action()["gripper.pos"] == 1.0, what="the close command")
     # The follower reports the joints it measures on its own RTDE stream, which may trail the teleoperator's
     # by a cycle on a loaded machine: wait until it sees the operator's motion too.
-    wait_for(lambda: robot.get_observation()["joint_1.pos"] == pytest.approx(q1[0]), what="the follower's joints")
+    wait_for(
+        lambda: robot.get_observation()["joint_1.pos"] == pytest.approx(q1[0]), what="the follower's joints"
+    )
     sent = robot.send_action(t.get_action())
     assert [sent[k] for k in JOINTS] == pytest.approx(q1) and sent["gripper.pos"] == 1.0
     assert not control.servoJ.called
     control.teachMode.assert_called_once()  # still in freedrive
-    wait_for(lambda: any(c.startswith("SET POS 255") for c in gripper_server.commands), what="the gripper command")
+    wait_for(
+        lambda: any(c.startswith("SET POS 255") for c in gripper_server.commands), what="the gripper command"
+    )
     operator.write("\n")  # toggles back open
     wait_for(lambda: t.get_action()["gripper.pos"] == 0.0, what="the toggle")
 
@@ -113,7 +117,9 @@ def test_pause_ends_freedrive_and_the_next_command_resumes_it(make_robot, contro
     action = {**dict(zip(JOINTS, Q0, strict=True)), "gripper.pos": 0.0}
     robot.send_action(action)
     assert control.teachMode.call_count == 1
-    wait_for(lambda: control.endTeachMode.called, what="freedrive ended while idle")  # e.g. an episode is saved
+    wait_for(
+        lambda: control.endTeachMode.called, what="freedrive ended while idle"
+    )  # e.g. an episode is saved
     time.sleep(0.05)
     robot.send_action(action)
     assert control.teachMode.call_count == 2

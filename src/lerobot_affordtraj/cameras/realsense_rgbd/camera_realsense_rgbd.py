@@ -296,19 +296,21 @@ class RealSenseRGBDCamera(RealSenseCamera):
         check_realsense_supported(self._info["name"], self._info["product_line"])
         serial = self._info["serial_number"]
         wanted = self.config.serial_number_or_name
-        if self.playback_path is not None:
-            if wanted and wanted not in (serial, self._info["name"]):
-                raise ValueError(
-                    f"{self}: the recording {self.playback_path} is of camera {self._info['name']} ({serial}), not "
-                    f"'{wanted}': fix `serial_number_or_name` or leave it empty for playback."
-                )
+        if self.playback_path is not None and wanted and wanted not in (serial, self._info["name"]):
+            raise ValueError(
+                f"{self}: the recording {self.playback_path} is of camera {self._info['name']} ({serial}), not "
+                f"'{wanted}': fix `serial_number_or_name` or leave it empty for playback."
+            )
         if self.calibration is not None and self.calibration.serial_number not in (None, serial):
             raise ValueError(
                 f"{self}: calibration file {self.calibration.path} is for camera {self.calibration.serial_number}, "
                 f"but this camera is {serial}: point `calibration_path` at this camera's calibration (or recalibrate)."
             )
         color, depth = self._video_streams(profile)
-        if not self.config.align_depth_to_color and (depth.width(), depth.height()) != (color.width(), color.height()):
+        if not self.config.align_depth_to_color and (depth.width(), depth.height()) != (
+            color.width(),
+            color.height(),
+        ):
             raise ValueError(
                 f"{self}: with `align_depth_to_color=False` depth ({depth.width()}x{depth.height()}) must have "
                 f"the colour resolution ({color.width()}x{color.height()}): enable alignment or pick equal modes."

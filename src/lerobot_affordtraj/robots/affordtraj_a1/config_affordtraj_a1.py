@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from lerobot.cameras import CameraConfig
 from lerobot.robots.config import RobotConfig
 
-from ..common import GRIPPER_NAME, JOINT_NAMES, TCP_POSE_NAMES  # noqa: F401  (re-exported)
+from ..common import GRIPPER_NAME, JOINT_NAMES, TCP_POSE_NAMES
 
 ROBOT_TYPE = "affordtraj_a1"
 

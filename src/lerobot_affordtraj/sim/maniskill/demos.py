@@ -115,13 +115,17 @@ def object_surface(env, spec) -> np.ndarray:
 
         entity = actor._objs[0]  # one scene per env here (num_envs=1)
         parts = [
-            merge_meshes(get_component_meshes(c)) for c in entity.components if isinstance(c, physx.PhysxRigidBaseComponent)
+            merge_meshes(get_component_meshes(c))
+            for c in entity.components
+            if isinstance(c, physx.PhysxRigidBaseComponent)
         ]
         mesh = merge_meshes([m for m in parts if m is not None])
     else:
         mesh = actor.get_first_collision_mesh(to_world_frame=False)
     if mesh is None or len(mesh.faces) == 0:
-        raise ValueError(f"{spec.env_id}: `{spec.source_actor}` has no collision mesh to put the contact label on.")
+        raise ValueError(
+            f"{spec.env_id}: `{spec.source_actor}` has no collision mesh to put the contact label on."
+        )
     return np.asarray(mesh.triangles, dtype=np.float64)
 
 
@@ -152,10 +156,17 @@ def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
         try:
             frame, _, terminated, truncated, info = env.step(action)
         except ValueError as err:
-            logger.warning("%s seed %d: step %d cannot be observed (%s); the demo fails", env.task, seed, step, err)
+            logger.warning(
+                "%s seed %d: step %d cannot be observed (%s); the demo fails", env.task, seed, step, err
+            )
             return None
         if info["is_success"]:
-            return {"frames": frames, "actions": np.stack(actions), "tools": np.stack(tools), "surface": surface}
+            return {
+                "frames": frames,
+                "actions": np.stack(actions),
+                "tools": np.stack(tools),
+                "surface": surface,
+            }
         if terminated or truncated:
             break
     return None
@@ -170,13 +181,20 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
         raise NoContactError(f"{task}: the demo has no contact event ({get_task_spec(task).contact_event}).")
     contacts = object_fixed_contacts(poses, episode["tools"][k], k, surface=episode.get("surface"))
     return label_frames(
-        [f["pointcloud"] for f in frames], [f["agent_pos"] for f in frames], poses,
-        [f["object_center"] for f in frames], actions, contacts, horizon,
+        [f["pointcloud"] for f in frames],
+        [f["agent_pos"] for f in frames],
+        poses,
+        [f["object_center"] for f in frames],
+        actions,
+        contacts,
+        horizon,
         target_poses=[f["target_pose"] for f in frames],
     )
 
 
-def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"):
+def demo_candidates(
+    task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"
+):
     """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
     from .solutions.planned import ReplaySolution, plan_and_convert
 
@@ -193,7 +211,9 @@ def demo_candidates(task: str, num_demos: int, seed: int, max_attempts: int, roo
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
-        logger.info("%s: planner %s, conversion %s", task, report.planner["planner"], report.planner["conversion"])
+        logger.info(
+            "%s: planner %s, conversion %s", task, report.planner["planner"], report.planner["conversion"]
+        )
         cap = max([spec.max_episode_steps, *(len(a) for a in planned.actions.values())])
         return cap, ((s, ReplaySolution(a), len(a)) for s, a in sorted(planned.actions.items()))
     raise AssertionError(f"{task}: unknown demonstrator {spec.demonstrator!r}")  # the spec validates it
@@ -229,13 +249,17 @@ def generate_demos(
     max_attempts = max_attempts or 2 * num_demos
     report, lengths, t_run, t_write = DemoReport(task, num_demos), [], 0.0, 0.0
     step_cap, candidates = demo_candidates(task, num_demos, seed, max_attempts, root, report)
-    env = ManiSkillEnv(task, num_points=num_points, perception=True, max_episode_steps=step_cap, empty_cloud="error")
+    env = ManiSkillEnv(
+        task, num_points=num_points, perception=True, max_episode_steps=step_cap, empty_cloud="error"
+    )
     spec, camera = env.task_spec, env.perception_camera
     repo_id = repo_id or f"local/{task.split('-')[0].lower()}"
     dataset = LeRobotDataset.create(
         repo_id=repo_id,
         fps=20,
-        features=affordtraj_features(num_points, list(spec.state_names), spec.action_names(env.control_mode), horizon),
+        features=affordtraj_features(
+            num_points, list(spec.state_names), spec.action_names(env.control_mode), horizon
+        ),
         root=root,
         robot_type=f"maniskill_{spec.robot_uids}",
         use_videos=False,
@@ -272,11 +296,19 @@ def generate_demos(
                     dataset.add_frame({**frame, "task": spec.description})
                 dataset.save_episode()
                 first = episode["frames"][0]
-                memory.add_frame(memory_frame(
-                    camera, first["pixels"][camera], depth_to_millimetres(first[f"{camera}_depth"]),
-                    first[f"{camera}_segmentation"], first[f"{camera}_intrinsics"], first[f"{camera}_cam_to_world"],
-                    frames[0][OBS_CONTACT_POINT], frames[0][OBS_OBJECT_POSE], spec.description,
-                ))
+                memory.add_frame(
+                    memory_frame(
+                        camera,
+                        first["pixels"][camera],
+                        depth_to_millimetres(first[f"{camera}_depth"]),
+                        first[f"{camera}_segmentation"],
+                        first[f"{camera}_intrinsics"],
+                        first[f"{camera}_cam_to_world"],
+                        frames[0][OBS_CONTACT_POINT],
+                        frames[0][OBS_OBJECT_POSE],
+                        spec.description,
+                    )
+                )
                 memory.save_episode()
                 t_write += time.perf_counter() - t0
                 report.succeeded += 1

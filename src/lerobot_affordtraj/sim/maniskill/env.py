@@ -191,10 +191,13 @@ class ManiSkillEnv(gym.Env):
         ms_space = self._env.unwrapped.single_action_space
         if ms_space.shape != (action_dim,):
             self._env.close()
-            raise RuntimeError(f"ManiSkillEnv({task}): ManiSkill's {self.control_mode} action space is {ms_space.shape}, "
-                               f"expected ({action_dim},): tasks.ACTION_NAMES does not match this mani-skill.")
-        self.action_space = gym.spaces.Box(ms_space.low.astype(np.float32), ms_space.high.astype(np.float32),
-                                           dtype=np.float32)
+            raise RuntimeError(
+                f"ManiSkillEnv({task}): ManiSkill's {self.control_mode} action space is {ms_space.shape}, "
+                f"expected ({action_dim},): tasks.ACTION_NAMES does not match this mani-skill."
+            )
+        self.action_space = gym.spaces.Box(
+            ms_space.low.astype(np.float32), ms_space.high.astype(np.float32), dtype=np.float32
+        )
         self._raw_obs: dict | None = None
         self._first_object_pose: np.ndarray | None = None
         self._elapsed = 0
@@ -207,8 +210,12 @@ class ManiSkillEnv(gym.Env):
         return self._env.unwrapped
 
     def _frame(self) -> dict[str, Any]:
-        kwargs = {"num_points": self.num_points, "first_object_pose": self._first_object_pose,
-                  "episode_step": self._elapsed, "perception_camera": self.perception_camera}
+        kwargs = {
+            "num_points": self.num_points,
+            "first_object_pose": self._first_object_pose,
+            "episode_step": self._elapsed,
+            "perception_camera": self.perception_camera,
+        }
         try:
             frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, **kwargs)
         except EmptyCloudError as err:
@@ -219,10 +226,16 @@ class ManiSkillEnv(gym.Env):
             logger.log(
                 sparse_warning_level(self._empty_cloud_frames),
                 "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this episode, "
-                "warned at the 1st, 10th, 100th ...; TCP at [%s]).", self.task, self._elapsed, err, self._empty_cloud_frames,
+                "warned at the 1st, 10th, 100th ...; TCP at [%s]).",
+                self.task,
+                self._elapsed,
+                err,
+                self._empty_cloud_frames,
                 ", ".join(f"{v:.3f}" for v in tcp),
             )
-            frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, cloud=self._last_cloud, **kwargs)
+            frame = maniskill_frame(
+                self._raw_obs, self._env, self.task_spec, cloud=self._last_cloud, **kwargs
+            )
         self._last_cloud = frame["pointcloud"]
         return frame
 
@@ -255,7 +268,11 @@ class ManiSkillEnv(gym.Env):
             self._elapsed >= self._max_episode_steps or bool(np.asarray(truncated).reshape(-1)[0])
         )
         frame = self._frame()
-        info = {"is_success": success, "elapsed_steps": self._elapsed, "empty_cloud_frames": self._empty_cloud_frames}
+        info = {
+            "is_success": success,
+            "elapsed_steps": self._elapsed,
+            "empty_cloud_frames": self._empty_cloud_frames,
+        }
         return frame, float(np.asarray(reward).reshape(-1)[0]), terminated, truncated, info
 
     def render(self) -> np.ndarray:

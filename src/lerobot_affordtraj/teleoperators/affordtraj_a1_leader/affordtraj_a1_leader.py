@@ -24,7 +24,9 @@ def _published_leader(config: AffordTrajA1LeaderConfig):
         ) from err
     return GalaxeaA1SOLeader(
         GalaxeaA1SOLeaderConfig(
-            id=config.id, calibration_dir=config.calibration_dir, port=config.port,
+            id=config.id,
+            calibration_dir=config.calibration_dir,
+            port=config.port,
             motor_write_retries=config.motor_write_retries,
         )
     )
@@ -79,7 +81,10 @@ class AffordTrajA1Leader(Teleoperator):
         gripper = min(max((float(reading[LEADER_GRIPPER]) - lo) / (hi - lo), 0.0), 1.0)
         if not (np.isfinite(joints).all() and math.isfinite(gripper)):
             raise ValueError(f"{self}: non-finite leader reading {reading}.")
-        return {**{name: float(q) for name, q in zip(JOINT_NAMES, joints, strict=True)}, GRIPPER_NAME: gripper}
+        return {
+            **{name: float(q) for name, q in zip(JOINT_NAMES, joints, strict=True)},
+            GRIPPER_NAME: gripper,
+        }
 
     def get_action(self) -> dict[str, float]:
         return self.map_reading(self.leader.get_action())

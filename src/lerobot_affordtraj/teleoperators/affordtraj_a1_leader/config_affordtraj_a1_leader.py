@@ -48,7 +48,9 @@ class AffordTrajA1LeaderConfig(TeleoperatorConfig):
                     f"affordtraj_a1_leader: `{name}` needs 6 finite values (joint_1 … joint_6), got {values}."
                 )
         if any(float(s) not in (1.0, -1.0) for s in self.joint_signs):
-            raise ValueError(f"affordtraj_a1_leader: `joint_signs` entries must be 1 or -1, got {self.joint_signs}.")
+            raise ValueError(
+                f"affordtraj_a1_leader: `joint_signs` entries must be 1 or -1, got {self.joint_signs}."
+            )
         lo, hi = float(self.gripper_open_value), float(self.gripper_closed_value)
         if not (0.0 <= lo <= 100.0 and 0.0 <= hi <= 100.0) or lo == hi:
             raise ValueError(

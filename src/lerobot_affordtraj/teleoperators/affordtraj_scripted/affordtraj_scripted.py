@@ -20,11 +20,13 @@ def load_trajectory(path: str | Path) -> tuple[list[str], list[list[float]]]:
         names, rows = list(data["names"]), [list(map(float, r)) for r in data["actions"]]
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as err:
         raise ValueError(
-            f"affordtraj_scripted: {path} must be JSON {{\"names\": [...], \"actions\": [[...], ...]}} ({err})."
+            f'affordtraj_scripted: {path} must be JSON {{"names": [...], "actions": [[...], ...]}} ({err}).'
         ) from err
     bad = [i for i, r in enumerate(rows) if len(r) != len(names) or not all(math.isfinite(v) for v in r)]
     if not rows or bad:
-        raise ValueError(f"affordtraj_scripted: {path}: rows {bad[:5]} are not {len(names)} finite numbers (or no rows).")
+        raise ValueError(
+            f"affordtraj_scripted: {path}: rows {bad[:5]} are not {len(names)} finite numbers (or no rows)."
+        )
     return names, rows
 
 

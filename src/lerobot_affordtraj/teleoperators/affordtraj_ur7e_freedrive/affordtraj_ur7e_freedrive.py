@@ -50,8 +50,11 @@ class AffordTrajUR7eFreedrive(Teleoperator):
         super().__init__(config)
         self.config = config
         self.state = _ReceiveOnly(
-            config.robot_ip, servo_period=1.0, receive_frequency=config.receive_frequency,
-            state_timeout_s=config.state_timeout_s, connect_timeout_s=config.connect_timeout_s,
+            config.robot_ip,
+            servo_period=1.0,
+            receive_frequency=config.receive_frequency,
+            state_timeout_s=config.state_timeout_s,
+            connect_timeout_s=config.connect_timeout_s,
             receive_factory=receive_factory,
         )
         self.gripper = float(config.gripper_start)
@@ -100,7 +103,10 @@ class AffordTrajUR7eFreedrive(Teleoperator):
         self._stop.clear()
         self._reader = threading.Thread(target=self._read_commands, name=f"{self}_gripper", daemon=True)
         self._reader.start()
-        logger.info("%s: guide the arm by hand; type c + Enter to close the gripper, o to open, Enter to toggle.", self)
+        logger.info(
+            "%s: guide the arm by hand; type c + Enter to close the gripper, o to open, Enter to toggle.",
+            self,
+        )
 
     def _lines(self):
         """Complete lines from the command descriptor until `disconnect` (polled every 0.1 s)."""

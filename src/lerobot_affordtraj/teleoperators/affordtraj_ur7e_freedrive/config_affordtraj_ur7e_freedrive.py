@@ -42,6 +42,10 @@ class AffordTrajUR7eFreedriveConfig(TeleoperatorConfig):
         for name in ("receive_frequency", "state_timeout_s", "connect_timeout_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"affordtraj_ur7e_freedrive: `{name}` must be a finite number > 0, got {value!r}.")
+                raise ValueError(
+                    f"affordtraj_ur7e_freedrive: `{name}` must be a finite number > 0, got {value!r}."
+                )
         if self.gripper_start not in (0.0, 1.0):
-            raise ValueError(f"affordtraj_ur7e_freedrive: `gripper_start` must be 0 (open) or 1 (closed), got {self.gripper_start}.")
+            raise ValueError(
+                f"affordtraj_ur7e_freedrive: `gripper_start` must be 0 (open) or 1 (closed), got {self.gripper_start}."
+            )

@@ -38,13 +38,16 @@ PLANNER_OVERLAY_PACKAGES = ("numpy==1.26.4", "scipy==1.14.1")
 PLANNER_CONTROL_MODE = "pd_joint_pos"
 
 
-
 def default_overlay_dir() -> Path:
     """`$AFFORDTRAJ_PLANNER_OVERLAY`, else `~/.cache/lerobot_affordtraj/planner-numpy1`."""
     env = os.environ.get("AFFORDTRAJ_PLANNER_OVERLAY")
     if env:
         return Path(env)
-    return Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "lerobot_affordtraj" / "planner-numpy1"
+    return (
+        Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache"))
+        / "lerobot_affordtraj"
+        / "planner-numpy1"
+    )
 
 
 def planner_overlay(path: Path | None = None) -> Path:
@@ -54,7 +57,11 @@ def planner_overlay(path: Path | None = None) -> Path:
     wanted = "\n".join(PLANNER_OVERLAY_PACKAGES)
     if marker.exists() and marker.read_text() == wanted:
         return path
-    logger.info("installing the motion planner's numpy-1 overlay (%s) into %s", ", ".join(PLANNER_OVERLAY_PACKAGES), path)
+    logger.info(
+        "installing the motion planner's numpy-1 overlay (%s) into %s",
+        ", ".join(PLANNER_OVERLAY_PACKAGES),
+        path,
+    )
     cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--upgrade", "--target", str(path)]
     proc = subprocess.run([*cmd, *PLANNER_OVERLAY_PACKAGES], capture_output=True, text=True, check=False)
     if proc.returncode != 0:
@@ -73,7 +80,9 @@ def _run(cmd: list[str], env: dict, log_path: Path, what: str) -> None:
         proc = subprocess.run(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, check=False)
     if proc.returncode != 0:
         tail = log_path.read_text()[-3000:]
-        raise RuntimeError(f"{what} failed (exit {proc.returncode}): {' '.join(cmd)}\n{tail}\nfull log: {log_path}")
+        raise RuntimeError(
+            f"{what} failed (exit {proc.returncode}): {' '.join(cmd)}\n{tail}\nfull log: {log_path}"
+        )
 
 
 @dataclass
@@ -127,15 +136,36 @@ def plan_and_convert(
         raise ValueError(f"no motion-planning demonstrator for {task!r}; planned tasks are {PLANNED_TASKS}.")
     work_dir = Path(work_dir)
     work_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(filter(None, [str(planner_overlay(overlay)), os.environ.get("PYTHONPATH")])))
+    env = dict(
+        os.environ,
+        PYTHONPATH=os.pathsep.join(
+            filter(None, [str(planner_overlay(overlay)), os.environ.get("PYTHONPATH")])
+        ),
+    )
     planned = work_dir / task / "motionplanning" / "planned.h5"
     if planned.exists():
         raise FileExistsError(f"{planned} exists; use a new work directory (nothing is overwritten).")
     logger.info("%s: motion planning %d demos (log: %s)", task, num_plans, work_dir / "plan.log")
     _run(
-        [sys.executable, "-m", "mani_skill.examples.motionplanning.panda.run", "-e", task, "-n", str(num_plans),
-         "--only-count-success", "--record-dir", str(work_dir), "--traj-name", "planned", "-b", "cpu"],
-        env, work_dir / "plan.log", f"{task} motion planning",
+        [
+            sys.executable,
+            "-m",
+            "mani_skill.examples.motionplanning.panda.run",
+            "-e",
+            task,
+            "-n",
+            str(num_plans),
+            "--only-count-success",
+            "--record-dir",
+            str(work_dir),
+            "--traj-name",
+            "planned",
+            "-b",
+            "cpu",
+        ],
+        env,
+        work_dir / "plan.log",
+        f"{task} motion planning",
     )
     _, plans = read_trajectories(planned)
     demos = PlannedDemos(task, control_mode, planned_seeds=sorted(plans))
@@ -146,13 +176,29 @@ def plan_and_convert(
         return demos
     logger.info("%s: converting to %s (log: %s)", task, control_mode, work_dir / "convert.log")
     _run(
-        [sys.executable, "-m", "mani_skill.trajectory.replay_trajectory", "--traj-path", str(planned),
-         "-c", control_mode, "-o", "none", "--save-traj", "-b", "physx_cpu"],
-        dict(os.environ), work_dir / "convert.log", f"{task} conversion to {control_mode}",
+        [
+            sys.executable,
+            "-m",
+            "mani_skill.trajectory.replay_trajectory",
+            "--traj-path",
+            str(planned),
+            "-c",
+            control_mode,
+            "-o",
+            "none",
+            "--save-traj",
+            "-b",
+            "physx_cpu",
+        ],
+        dict(os.environ),
+        work_dir / "convert.log",
+        f"{task} conversion to {control_mode}",
     )
     converted = planned.with_name(f"planned.none.{control_mode}.physx_cpu.h5")
     if not converted.exists():
-        raise RuntimeError(f"{task}: ManiSkill's conversion wrote no {converted}; see {work_dir / 'convert.log'}")
+        raise RuntimeError(
+            f"{task}: ManiSkill's conversion wrote no {converted}; see {work_dir / 'convert.log'}"
+        )
     _, demos.actions = read_trajectories(converted)
     demos.convert_failed_seeds = [s for s in demos.planned_seeds if s not in demos.actions]
     return demos

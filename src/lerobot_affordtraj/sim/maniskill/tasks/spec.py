@@ -120,7 +120,7 @@ class ManiSkillTaskSpec:
 
     @property
     def demonstrator(self) -> str:
-        """"scripted" or "planned" (ManiSkill's motion-planning solution)."""
+        """ "scripted" or "planned" (ManiSkill's motion-planning solution)."""
         return "scripted" if self.scripted_solution is not None else "planned"
 
     @property

@@ -43,6 +43,8 @@ from lerobot.lerobot_types import TransitionKey
 from lerobot.processor import ProcessorStep, ProcessorStepRegistry
 from torch import Tensor
 
+from ..affordance.anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, batched, estimate_anchor, rgbd_view
+from ..affordance.memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
 from ..constants import (
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
@@ -54,8 +56,6 @@ from ..constants import (
 from ..geometry.camera import RGBDView
 from ..geometry.se3 import check_pose, pose_apply, pose_compose
 from ..progress import sparse_warning_level
-from .anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, batched, estimate_anchor, rgbd_view
-from .memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
 
 logger = logging.getLogger(__name__)
 
@@ -114,7 +114,9 @@ class AffordTrajAnchorStep(ProcessorStep):
         if self.mode not in ANCHOR_MODES:
             raise ValueError(f"affordtraj_anchor.mode={self.mode!r}: use one of {ANCHOR_MODES}.")
         if self.transfer_fallback not in TRANSFER_FALLBACKS:
-            raise ValueError(f"affordtraj_anchor.transfer_fallback={self.transfer_fallback!r}: use {TRANSFER_FALLBACKS}.")
+            raise ValueError(
+                f"affordtraj_anchor.transfer_fallback={self.transfer_fallback!r}: use {TRANSFER_FALLBACKS}."
+            )
         self.memory = AffordanceMemory(tasks=list(self.memory_tasks), encoder=self.memory_encoder)
         self._encoder = self._matcher = None
         self.method_counts: Counter[str] = Counter()  # anchors of this run by method (not reset per episode)
@@ -165,8 +167,8 @@ class AffordTrajAnchorStep(ProcessorStep):
     # ----- backends (built lazily: none is needed in training) -----
     def _backends(self):
         if self._encoder is None:
-            from .image_encoders import make_image_encoder
-            from .transfer import make_matcher
+            from ..affordance.image_encoders import make_image_encoder
+            from ..affordance.transfer import make_matcher
 
             if self.memory.encoder and self.memory.encoder != self.image_encoder:
                 raise ValueError(
@@ -174,7 +176,9 @@ class AffordTrajAnchorStep(ProcessorStep):
                     f"uses {self.image_encoder!r}: rebuild the memory or set image_encoder={self.memory.encoder!r}."
                 )
             self._encoder = make_image_encoder(self.image_encoder, self.image_encoder_path)
-            self._matcher = make_matcher(self.matcher, self.matcher_path) if self.mode == "perception" else None
+            self._matcher = (
+                make_matcher(self.matcher, self.matcher_path) if self.mode == "perception" else None
+            )
         return self._encoder, self._matcher
 
     # ----- the step -----
@@ -206,7 +210,9 @@ class AffordTrajAnchorStep(ProcessorStep):
         self._last_pose = pose.clone()
         out = dict(obs)
         if need_contact:
-            c_obj = torch.stack([torch.as_tensor(a.contact_in_object, dtype=torch.float32) for a in self._anchors])
+            c_obj = torch.stack(
+                [torch.as_tensor(a.contact_in_object, dtype=torch.float32) for a in self._anchors]
+            )
             out[OBS_CONTACT_POINT] = pose_apply(pose, c_obj)
         if need_target:
             out[OBS_TARGET_POSE] = torch.stack(self._first_pose)
@@ -275,7 +281,12 @@ class AffordTrajAnchorStep(ProcessorStep):
         logger.debug(
             "affordtraj anchor: episode start env=%d task=%r entry=%d similarity=%.3f method=%s "
             "contact=[%.4f, %.4f, %.4f] first_pose=[%s]",
-            b, task, anchor.entry, anchor.similarity, anchor.method, *c_world.tolist(),
+            b,
+            task,
+            anchor.entry,
+            anchor.similarity,
+            anchor.method,
+            *c_world.tolist(),
             ", ".join(f"{v:.4f}" for v in pose[b].tolist()),
         )
 
@@ -287,11 +298,18 @@ class AffordTrajAnchorStep(ProcessorStep):
             sparse_warning_level(n),
             "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame contact. "
             "Fallbacks so far: %d of %d episode starts (warned again at 10, 100, ...; each one at DEBUG).",
-            reason, n, starts,
+            reason,
+            n,
+            starts,
         )
 
     def _view(self, obs: dict, b: int) -> RGBDView:
         return rgbd_view(
-            obs, self.camera, b, self.target_segmentation_ids, need_depth=self.mode == "perception",
-            intrinsics=self.camera_intrinsics, cam_to_world=self.camera_cam_to_world,
+            obs,
+            self.camera,
+            b,
+            self.target_segmentation_ids,
+            need_depth=self.mode == "perception",
+            intrinsics=self.camera_intrinsics,
+            cam_to_world=self.camera_cam_to_world,
         )

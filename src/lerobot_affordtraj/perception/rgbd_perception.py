@@ -63,12 +63,16 @@ class RgbdPerception:
     first_mask: np.ndarray | None = field(default=None, init=False, repr=False)
 
     def __post_init__(self):
-        from ..perception import IcpPoseTrackerConfig, TabletopSegmenterConfig, make_segmenter, make_tracker
+        from . import IcpPoseTrackerConfig, TabletopSegmenterConfig, make_segmenter, make_tracker
 
         if not self.prompt or not str(self.prompt).strip():
-            raise ValueError("RgbdPerception: `prompt` (the object to segment, e.g. 'red cube') must not be empty.")
+            raise ValueError(
+                "RgbdPerception: `prompt` (the object to segment, e.g. 'red cube') must not be empty."
+            )
         if not 0.0 < self.object_point_fraction < 1.0:
-            raise ValueError(f"RgbdPerception: object_point_fraction={self.object_point_fraction} must be in (0, 1).")
+            raise ValueError(
+                f"RgbdPerception: object_point_fraction={self.object_point_fraction} must be in (0, 1)."
+            )
         self._segmenter = make_segmenter(self.segmenter or TabletopSegmenterConfig(), camera=self.camera)
         self._tracker = make_tracker(self.tracker or IcpPoseTrackerConfig())
 
@@ -110,3 +114,61 @@ class RgbdPerception:
             "object_pose": np.asarray(self._pose, dtype=np.float32),
             "object_mask": mask.reshape(depth_m.shape),
         }
+
+
+@dataclass
+class PerceptionSettings:
+    """What the enrichment (and later the rollout preprocessor) does with each frame.
+
+    Args:
+        camera: Robot camera name (`observation.images.<camera>` and `<camera>_depth`).
+        prompt: The manipulated object, for the segmenter.
+        target_prompt: A second object whose pose is the target frame (two-object tasks); None: the
+            manipulated object's first-frame pose.
+        segmenter: `perception.SegmenterConfig` as a dict (`{"type": "tabletop", ...}`).
+        tracker: `perception.PoseTrackerConfig` as a dict (`{"type": "icp", ...}`).
+        num_points: N of the cloud.
+        object_point_fraction: Share of N reserved for the object's points.
+        workspace_min, workspace_max: Crop box, robot base frame (m).
+        track_radius_m: See `RgbdPerception`.
+        camera_record: The camera's calibration record (intrinsics, extrinsics, ...).
+    """
+
+    camera: str
+    prompt: str
+    target_prompt: str | None = None
+    segmenter: dict = field(default_factory=lambda: {"type": "tabletop"})
+    tracker: dict = field(default_factory=lambda: {"type": "icp"})
+    num_points: int = 512
+    object_point_fraction: float = 0.25
+    workspace_min: tuple[float, float, float] = (-1.0, -1.0, -0.05)
+    workspace_max: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    track_radius_m: float = 0.15
+    camera_record: dict = field(default_factory=dict)
+
+    def perception(self, prompt: str | None = None) -> RgbdPerception:
+        """A fresh `RgbdPerception` for `prompt` (default: the manipulated object's)."""
+        return RgbdPerception(
+            PinholeCamera.from_record(self.camera_record, f"camera {self.camera!r}"),
+            prompt or self.prompt,
+            segmenter=_choice("segmenter", self.segmenter),
+            tracker=_choice("tracker", self.tracker),
+            num_points=self.num_points,
+            object_point_fraction=self.object_point_fraction,
+            workspace_min=tuple(self.workspace_min),
+            workspace_max=tuple(self.workspace_max),
+            track_radius_m=self.track_radius_m,
+        )
+
+
+def _choice(kind: str, value: dict):
+    """`{"type": name, **fields}` → the registered perception config (draccus choice)."""
+    from ..perception import PoseTrackerConfig, SegmenterConfig
+
+    base = SegmenterConfig if kind == "segmenter" else PoseTrackerConfig
+    value = dict(value)
+    name = value.pop("type", None)
+    known = sorted(base.get_known_choices())
+    if name not in known:
+        raise ValueError(f"{kind}.type={name!r} is not a known {kind}; use one of {known}.")
+    return base.get_choice_class(name)(**value)

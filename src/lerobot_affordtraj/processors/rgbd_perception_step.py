@@ -4,7 +4,7 @@ policy's geometric observations during `lerobot-rollout`.
 `lerobot-rollout` hands the policy only camera frames and `.pos`/`.vel` floats. This step, placed before
 `affordtraj_anchor`, reads `observation.images.<cam>` ((B, 3, H, W) float in [0, 1], or uint8) and
 `observation.images.<cam>_depth` ((B, 1, H, W) millimetres, LeRobot's depth convention) and writes, per
-env, with the *same* `real.rgbd_perception.RgbdPerception` the dataset enrichment used:
+env, with the *same* `perception.rgbd_perception.RgbdPerception` the dataset enrichment used:
 
     observation.pointcloud      (B, N, 6)    observation.object_pose   (B, 7)
     observation.object_center   (B, 3)       observation.target_pose   (B, 7)  with a target prompt
@@ -54,20 +54,24 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
     """Camera frames → point cloud and tracked object pose at rollout (module docstring).
 
     Attributes:
-        settings: `real.enrich.PerceptionSettings` as a dict (camera, prompt, backends, crop, N, calibration).
+        settings: `perception.rgbd_perception.PerceptionSettings` as a dict (camera, prompt, backends, crop, N, calibration).
     """
 
     settings: dict[str, Any] = field(default_factory=dict)
     _envs: list = field(default_factory=list, init=False, repr=False)
 
     def __post_init__(self):
-        from .enrich import PerceptionSettings
+        from ..perception.rgbd_perception import PerceptionSettings
 
         if not self.settings:
-            raise ValueError(f"{RGBD_PERCEPTION_STEP_NAME}: `settings` are empty; build it from affordtraj_enrich.json.")
+            raise ValueError(
+                f"{RGBD_PERCEPTION_STEP_NAME}: `settings` are empty; build it from affordtraj_enrich.json."
+            )
         self._settings = PerceptionSettings(**self.settings)
         self._keys = CameraKeys(self._settings.camera)
-        self._env(0)  # env 0's perception, built now: fails at construction (bad backend/calibration), not mid-rollout
+        self._env(
+            0
+        )  # env 0's perception, built now: fails at construction (bad backend/calibration), not mid-rollout
 
     def get_config(self) -> dict[str, Any]:
         return {"settings": self.settings}
