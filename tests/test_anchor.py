@@ -298,3 +298,15 @@ def test_log_level_env_var_shows_debug_lines_and_rejects_typos(monkeypatch, caps
         package.setLevel(saved[0])
         package.propagate = saved[1]
         package.handlers[:] = saved[2]
+
+
+def test_stored_depth_layouts_convert_to_metres():
+    from lerobot_affordtraj.geometry.camera import stored_depth_to_metres
+
+    mm = np.array([[0, 600], [1250, 65535]], np.uint16)
+    expected = np.array([[0.0, 0.6], [1.25, 65.535]], np.float32)
+    for layout in (mm, mm[..., None], mm[None], mm.astype(np.float32), torch.as_tensor(mm.astype(np.float32))):
+        np.testing.assert_array_equal(stored_depth_to_metres(layout), expected)
+    np.testing.assert_array_equal(stored_depth_to_metres(mm.reshape(-1), (2, 2)), expected)
+    with pytest.raises(ValueError, match="millimetres"):
+        stored_depth_to_metres(np.zeros((2, 2, 3)))

@@ -26,7 +26,7 @@ import numpy as np
 import torch
 
 from ..constants import CameraKeys
-from ..geometry.camera import RGBDView
+from ..geometry.camera import RGBDView, stored_depth_to_metres
 from ..geometry.se3 import pose_apply, pose_inverse
 from .memory import AffordanceMemory
 
@@ -233,17 +233,18 @@ def rgbd_view(
         )
     # Metres (the processors' key, and memory datasets written before depth followed LeRobot's convention),
     # else LeRobot's stored depth in millimetres ((1, H, W) from a dataset, (H, W, 1) from a robot).
-    depth, scale = obs.get(keys.depth), 1.0
+    depth, stored_mm = obs.get(keys.depth), False
     if depth is None and keys.image_depth in obs:
-        depth, scale = obs[keys.image_depth], 1e-3
+        depth, stored_mm = obs[keys.image_depth], True
     if depth is not None:
         depth = torch.as_tensor(depth)
         if depth.ndim >= 3 and depth.shape[-1] == 1:
             depth = depth[..., 0]
         elif depth.ndim >= 3 and depth.shape[-3] == 1 and depth.shape[-2:] == rgb.shape[:2]:
             depth = depth[..., 0, :, :]
-        depth = batched(depth, 2)[index].cpu().float().numpy() * scale
-        check_depth_units(depth, keys.depth if scale == 1.0 else keys.image_depth, keys)
+        depth = batched(depth, 2)[index].cpu().float().numpy()
+        depth = stored_depth_to_metres(depth) if stored_mm else depth
+        check_depth_units(depth, keys.image_depth if stored_mm else keys.depth, keys)
     elif need_depth:
         raise ValueError(
             f"contact transfer needs '{keys.depth}' (metres) or '{keys.image_depth}' (LeRobot's depth, millimetres), "

@@ -146,3 +146,22 @@ def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
         raise ValueError(f"depth must be (H, W) or (H, W, 1) metres; got shape {depth.shape}.")
     valid = np.isfinite(depth) & (depth > 0)
     return np.where(valid, np.clip(np.round(depth * 1000.0), 0, 65535), 0).astype(np.uint16)
+
+
+def stored_depth_to_metres(depth, shape: tuple[int, int] | None = None) -> np.ndarray:
+    """LeRobot's stored depth (`observation.images.<cam>_depth`: millimetres whatever the dtype, uint16 from a
+    robot, float once a dataset decoded it), (H, W), (H, W, 1) or (1, H, W) -> (H, W) float32 metres.
+
+    Args:
+        shape: (H, W) to reshape to (the colour image's), when the layout is not one of the above.
+    """
+    depth = np.asarray(depth.cpu() if hasattr(depth, "cpu") else depth, dtype=np.float32)
+    if shape is not None:
+        depth = depth.reshape(shape)
+    elif depth.ndim == 3 and 1 in (depth.shape[0], depth.shape[-1]):
+        depth = depth.reshape(depth.shape[1:] if depth.shape[0] == 1 else depth.shape[:2])
+    if depth.ndim != 2:
+        raise ValueError(
+            f"stored depth must be (H, W), (H, W, 1) or (1, H, W) millimetres; got shape {depth.shape}."
+        )
+    return depth / np.float32(1000.0)

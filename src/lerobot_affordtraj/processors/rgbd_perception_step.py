@@ -31,6 +31,7 @@ from lerobot.lerobot_types import TransitionKey
 from lerobot.processor import ProcessorStep, ProcessorStepRegistry
 
 from ..constants import OBS_OBJECT_CENTER, OBS_OBJECT_POSE, OBS_POINTCLOUD, OBS_TARGET_POSE, CameraKeys
+from ..geometry.camera import stored_depth_to_metres
 
 RGBD_PERCEPTION_STEP_NAME = "affordtraj_rgbd_perception"
 
@@ -114,7 +115,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
         out: dict[str, list] = {k: [] for k in ("cloud", "pose", "target", "depth", "mask")}
         for b in range(batch):
             rgb = _to_rgb_uint8(images[b])
-            depth_m = torch.as_tensor(depths[b]).to(torch.float32).reshape(rgb.shape[:2]).numpy() / 1000.0
+            depth_m = stored_depth_to_metres(torch.as_tensor(depths[b]), rgb.shape[:2])
             perception = self._env(b)
             seen = perception[0](rgb, depth_m)
             out["cloud"].append(seen["pointcloud"])

@@ -40,7 +40,7 @@ from ..constants import (
     CameraKeys,
 )
 from ..dataset_features import affordtraj_features, memory_features
-from ..geometry.camera import PinholeCamera, depth_to_millimetres
+from ..geometry.camera import PinholeCamera, depth_to_millimetres, stored_depth_to_metres
 from ..perception.rgbd_perception import OBJECT_ID, PerceptionSettings
 from ..progress import progress, quiet_dataset_writes
 from ..robots.common import GRIPPER_NAME, TCP_POSITION_NAMES
@@ -155,7 +155,7 @@ def enrich_dataset(
                 for i in rows:
                     item = src[int(i)]
                     rgb = _rgb_uint8(item[keys.image])
-                    depth_m = np.asarray(item[depth_key], dtype=np.float32).reshape(h, w) / 1000.0
+                    depth_m = stored_depth_to_metres(item[depth_key], (h, w))
                     seen = obj(rgb, depth_m)
                     tgt = target(rgb, depth_m)["object_pose"] if target is not None else None
                     if first is None:
