@@ -91,6 +91,7 @@ def test_record_enrich_train_rollout(tmp_path):
                 *dataset_args,
             ],
             tmp_path,
+            extra_env={"AFFORDTRAJ_LOG_LEVEL": "DEBUG"},  # each episode's anchor is logged at DEBUG
         )
     finally:
         runtime.stop()
@@ -165,6 +166,7 @@ def test_record_enrich_train_rollout(tmp_path):
                 *dataset_args,
             ],
             tmp_path,
+            extra_env={"AFFORDTRAJ_LOG_LEVEL": "DEBUG"},  # each episode's anchor is logged at DEBUG
         )
     finally:
         runtime.stop()
