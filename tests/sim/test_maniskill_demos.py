@@ -115,7 +115,7 @@ def test_refuses_to_overwrite_and_unknown_tasks(pushcube):
 
     with pytest.raises(FileExistsError, match="never writes into an existing directory"):
         generate_demos("PushCube-v1", pushcube[0], num_demos=1)
-    with pytest.raises(ValueError, match="no demonstrator for 'PullCube-v1'"):
+    with pytest.raises(ValueError, match="Unknown ManiSkill task 'PullCube-v1'"):
         generate_demos("PullCube-v1", pushcube[0].parent / "pull", num_demos=1)
     with pytest.raises(ValueError, match="planner always starts at seed 0"):
         generate_demos("StackCube-v1", pushcube[0].parent / "stack", num_demos=1, seed=5)
