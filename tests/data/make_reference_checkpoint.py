@@ -6,8 +6,11 @@
 checkpoints saved before a refactoring keep loading and acting the same. Regenerate only when a change is
 *meant* to alter saved checkpoints, and say so in the commit. Run from the repository root:
 
-    .venv/bin/python tests/data/make_reference_checkpoint.py
-    .venv/bin/python tests/data/make_reference_checkpoint.py --check   # retrain, compare, write nothing
+    OMP_NUM_THREADS=1 .venv/bin/python tests/data/make_reference_checkpoint.py
+    OMP_NUM_THREADS=1 .venv/bin/python tests/data/make_reference_checkpoint.py --check   # retrain, compare
+
+Both with one thread, as the committed files were made: float reductions depend on the thread count
+(two threads differ from the committed weights by up to 4e-7 after 20 steps).
 
 `--check` retrains the 20 steps with today's code and compares the weights with the committed ones tensor
 by tensor: a refactoring that should not change training must print "bit-identical".
