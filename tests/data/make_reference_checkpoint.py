@@ -1,6 +1,6 @@
 """Regenerate `tests/data/reference_checkpoint/`: a tiny `full` checkpoint trained by the real `lerobot-train`
 (20 fixed-seed steps on the synthetic dataset, with an affordance memory) and `reference_io.safetensors`:
-12 raw observations of a synthetic episode and the actions this checkpoint chose for them.
+10 raw observations of a synthetic episode and the actions this checkpoint chose for them.
 
 `tests/test_reference_checkpoint.py` loads the committed files with today's code and asserts the same actions:
 checkpoints saved before a refactoring keep loading and acting the same. Regenerate only when a change is
