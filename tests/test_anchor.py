@@ -305,7 +305,13 @@ def test_stored_depth_layouts_convert_to_metres():
 
     mm = np.array([[0, 600], [1250, 65535]], np.uint16)
     expected = np.array([[0.0, 0.6], [1.25, 65.535]], np.float32)
-    for layout in (mm, mm[..., None], mm[None], mm.astype(np.float32), torch.as_tensor(mm.astype(np.float32))):
+    for layout in (
+        mm,
+        mm[..., None],
+        mm[None],
+        mm.astype(np.float32),
+        torch.as_tensor(mm.astype(np.float32)),
+    ):
         np.testing.assert_array_equal(stored_depth_to_metres(layout), expected)
     np.testing.assert_array_equal(stored_depth_to_metres(mm.reshape(-1), (2, 2)), expected)
     with pytest.raises(ValueError, match="millimetres"):

@@ -124,7 +124,9 @@ def test_record_enrich_train_rollout(tmp_path, caplog):
 
         # --- rollout: 2 episodes, per-episode processor state
         caplog.set_level(logging.INFO)
-        caplog.set_level(logging.DEBUG, logger="lerobot_affordtraj.processors.anchor_step")  # each anchor: DEBUG
+        caplog.set_level(
+            logging.DEBUG, logger="lerobot_affordtraj.processors.anchor_step"
+        )  # each anchor: DEBUG
         with in_process():
             rollout(rollout_config(rig, bag, calib, ckpt, tmp_path / "rollout"))
         log = caplog.text
