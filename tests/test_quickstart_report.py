@@ -69,6 +69,26 @@ def test_run_logged_throttles_a_child_tqdm_bar(tmp_path):
     assert (tmp_path / "child.log").read_text() == log
 
 
+def test_run_logged_writes_each_line_while_the_child_runs(tmp_path):
+    """`tail -f` on a cell's train.log shows progress: a line is in the file before the child goes on
+    (the child waits, up to 60 s, to read its own first line back; it fails if the log holds it back)."""
+    import sys
+
+    from lerobot_affordtraj.benchmark import run_logged
+
+    log_path = tmp_path / "child.log"
+    script = (
+        "import sys, time, pathlib\n"
+        "print('step:50 loss:1.0', flush=True)\n"
+        f"log = pathlib.Path({str(log_path)!r})\n"
+        "deadline = time.monotonic() + 60\n"
+        "while 'step:50' not in (log.read_text() if log.exists() else ''):\n"
+        "    if time.monotonic() > deadline:\n        sys.exit('the log still holds no line')\n"
+        "    time.sleep(0.05)\n"
+    )
+    assert "step:50" in run_logged([sys.executable, "-c", script], log_path, echo=False)
+
+
 def test_demo_writes_do_not_draw_datasets_map_bars():
     from datasets.utils import logging as ds_logging
 

@@ -234,7 +234,7 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
             sys.stdout.flush()
 
     with (
-        open(log_path, "w") as log,
+        open(log_path, "w", buffering=1) as log,  # line-buffered: `tail -f` shows progress as it comes
         subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env) as proc,
     ):
         for raw in proc.stdout:  # bytes, split on "\n" only: "\r" redraws stay within their line
