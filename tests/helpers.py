@@ -16,7 +16,11 @@ from safetensors.torch import load_file
 from lerobot_affordtraj.affordance.memory import load_memory
 from lerobot_affordtraj.configuration_affordtraj import AffordTrajConfig
 from lerobot_affordtraj.constants import OBS_EPISODE_STEP
-from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep
+from lerobot_affordtraj.processors.anchor_step import (
+    ANCHOR_SETTING_NAMES,
+    AffordTrajAnchorStep,
+    AnchorSettings,
+)
 from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK, SyntheticScene
 
 REPO_ID = "local/affordtraj_synthetic"
@@ -131,6 +135,10 @@ def run_step(step, obs, task=SYNTHETIC_TASK):
 
 
 def make_step(memory_file, **kwargs):
-    step = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX], **kwargs)
+    """An anchor step on the synthetic scene's top camera; `kwargs` are `AnchorSettings` or step fields."""
+    settings = {k: kwargs.pop(k) for k in list(kwargs) if k in ANCHOR_SETTING_NAMES}
+    step = AffordTrajAnchorStep(
+        settings=AnchorSettings(camera="top", target_segmentation_ids=(SEG_BOX,), **settings), **kwargs
+    )
     step.set_memory(load_memory(memory_file))
     return step

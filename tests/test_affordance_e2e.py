@@ -48,7 +48,7 @@ def checkpoint(synthetic_dataset, memory_file, tmp_path_factory):
 def test_memory_and_pose_model_are_in_the_checkpoint_safetensors(checkpoint):
     steps = json.loads((checkpoint / "policy_preprocessor.json").read_text())["steps"]
     anchor = next(s for s in steps if s["registry_name"] == "affordtraj_anchor")
-    assert anchor["config"]["camera"] == "top" and anchor["config"]["memory_tasks"]
+    assert anchor["config"]["settings"]["camera"] == "top" and anchor["config"]["memory_tasks"]
     with safe_open(str(checkpoint / anchor["state_file"]), framework="pt") as f:
         assert {"memory.embedding", "memory.contact", "memory.crop"} <= set(f.keys())
         assert f.get_tensor("memory.embedding").shape[0] == 3

@@ -10,7 +10,7 @@ from lerobot.lerobot_types import TransitionKey
 
 from lerobot_affordtraj.affordance.memory import load_memory, save_memory
 from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OBS_OBJECT_POSE, OBS_TARGET_POSE
-from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep
+from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep, AnchorSettings
 from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK
 
 from .helpers import make_step, run_step, scene_observation
@@ -71,7 +71,7 @@ def test_privileged_anchor_is_the_demo_contact_carried_by_the_pose(memory_file):
     out = run_step(step, obs)
     np.testing.assert_allclose(out[OBS_CONTACT_POINT][0].numpy(), scene.contact(0), atol=1e-5)
     # No camera at all: the task's medoid demo contact.
-    step = AffordTrajAnchorStep(mode="privileged")
+    step = AffordTrajAnchorStep(settings=AnchorSettings(mode="privileged"))
     step.set_memory(load_memory(memory_file))
     _, obs = scene_observation(8, camera=False)
     run_step(step, obs)
@@ -156,7 +156,9 @@ def test_empty_mask_unknown_task_and_missing_keys(memory_file):
     step.reset()
     with pytest.raises(ValueError, match="observation.object_pose"):
         run_step(step, {k: v for k, v in obs.items() if k != OBS_OBJECT_POSE})
-    no_memory = AffordTrajAnchorStep(camera="top", target_segmentation_ids=[SEG_BOX])
+    no_memory = AffordTrajAnchorStep(
+        settings=AnchorSettings(camera="top", target_segmentation_ids=(SEG_BOX,))
+    )
     with pytest.raises(ValueError, match="memory is empty.*affordtraj-build-memory"):
         run_step(no_memory, obs)
 

@@ -6,6 +6,7 @@ import sys
 import pytest
 
 from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES, AffordTrajConfig
+from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep, AnchorSettings
 
 
 def test_defaults_are_the_papers_implementation_details():
@@ -62,6 +63,63 @@ def test_small_preset_fills_only_unset_fields():
 def test_bad_config_values_raise(kwargs, match):
     with pytest.raises(ValueError, match=match):
         AffordTrajConfig(device="cpu", **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"episode_start_jump": -1.0}, "`anchor_episode_start_jump` must be >= 0"),
+        (
+            {"camera_intrinsics": [[1.0, 0.0], [0.0, 1.0]]},
+            "`anchor_camera_intrinsics` must be a \\(3, 3\\) matrix",
+        ),
+        ({"mode": "oracle"}, "`anchor_mode` must be one of"),
+    ],
+)
+def test_bad_anchor_settings_raise(kwargs, match):
+    """The anchor options are validated in one place, `AnchorSettings`, for the config and the step alike."""
+    with pytest.raises(ValueError, match=match):
+        AnchorSettings(**kwargs)
+    with pytest.raises(ValueError, match=match):
+        AffordTrajAnchorStep(**kwargs)  # flat, as in a step JSON saved before the settings were grouped
+
+
+def test_config_anchor_fields_are_the_anchor_settings():
+    """Every `anchor_<name>` config field is an `AnchorSettings` field with the same default, and
+    `config.anchor` carries the values the step gets."""
+    from dataclasses import MISSING, fields
+
+    defaults = {f.name: f.default for f in fields(AnchorSettings)}
+    config_fields = {
+        f.name.removeprefix("anchor_"): f for f in fields(AffordTrajConfig) if f.name.startswith("anchor_")
+    }
+    assert config_fields and set(config_fields) <= set(defaults)
+    for name, f in config_fields.items():
+        assert f.default is not MISSING and f.default == defaults[name], name
+    cfg = AffordTrajConfig(
+        device="cpu", anchor_mode="privileged", anchor_camera="top", anchor_target_segmentation_ids=(18,)
+    )
+    assert cfg.anchor == AnchorSettings(mode="privileged", camera="top", target_segmentation_ids=(18,))
+    from lerobot_affordtraj.processor_affordtraj import make_anchor_step
+
+    assert make_anchor_step(cfg).settings == cfg.anchor
+
+
+def test_anchor_step_json_round_trip_and_flat_legacy_json():
+    """The step's JSON holds its settings as one dict; JSON saved before that (flat `mode`, `camera`, ...)
+    loads into the same settings."""
+    import json
+
+    step = AffordTrajAnchorStep(
+        settings=AnchorSettings(mode="privileged", camera="top", target_segmentation_ids=(18,)),
+        replay_horizon=8,
+    )
+    config = json.loads(json.dumps(step.get_config()))
+    assert config["settings"]["mode"] == "privileged" and "mode" not in config
+    assert AffordTrajAnchorStep(**config).settings == step.settings
+    legacy = {k: v for k, v in config.items() if k != "settings"} | config["settings"]
+    loaded = AffordTrajAnchorStep(**legacy)
+    assert loaded.settings == step.settings and loaded.replay_horizon == 8
 
 
 def test_conditioning_modes_cover_the_papers_baselines():

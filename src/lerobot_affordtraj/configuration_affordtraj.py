@@ -1,14 +1,12 @@
 """Configuration of the `affordtraj` policy (AffordTrajDP and its baselines as one policy)."""
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from lerobot.configs import NormalizationMode, PreTrainedConfig
 from lerobot.configs.types import PolicyFeature
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from .constants import (
-    IMAGE_ENCODERS,
-    MATCHERS,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_INITIAL_OBJECT_POSE,
@@ -22,6 +20,7 @@ from .constants import (
     POLICY_TYPE,
     POSE_DIM,
 )
+from .processors.anchor_step import AnchorSettings
 
 #: Architecture presets. A preset only fills fields left at ``None``; explicit values always win.
 #: "paper" is the seed's "Implementation details"; "small" is sized for CPU training.
@@ -211,19 +210,12 @@ class AffordTrajConfig(PreTrainedConfig):
             into the `affordtraj_anchor` preprocessor step when the processors are built, so the checkpoint
             carries it (step safetensors). None: no memory (inference then needs contact points from the
             observation, or fails with a clear error).
-        anchor_mode: How the anchor contact is placed at inference: "perception" (retrieval, dense
-            correspondence, depth back-projection; the default wherever RGB-D exists) or "privileged"
-            (retrieval, then the demo's object-frame contact; simulation with ground-truth poses).
-        anchor_camera: Camera whose RGB-D view the anchor step reads (`observation.images.<cam>`,
-            `observation.<cam>_depth`, `_mask` or `_segmentation`, `_intrinsics`, `_cam_to_world`).
-        anchor_target_segmentation_ids: Segmentation ids of the target object in `<cam>_segmentation`.
-        anchor_image_encoder: Retrieval embedding: "color_shape" (no weights) or "clip".
-        anchor_image_encoder_path: Local directory of the CLIP weights (for "clip").
-        anchor_matcher: Correspondence: "sift_ransac" (no weights) or "dinov2".
-        anchor_matcher_path: Local directory of the DINOv2 weights (for "dinov2").
-        anchor_transfer_fallback: On a failed transfer: "memory_contact" (warn, use the demo's
-            object-frame contact) or "error".
-        anchor_task: Task label used for retrieval; None takes the env's/robot's task string.
+        anchor_mode, anchor_camera, anchor_target_segmentation_ids, anchor_image_encoder,
+        anchor_image_encoder_path, anchor_matcher, anchor_matcher_path, anchor_transfer_fallback, anchor_task:
+            How the `affordtraj_anchor` step places the contact at inference: `AnchorSettings.<name>`
+            (processors/anchor_step.py, which documents and validates each), e.g. "perception" or
+            "privileged" mode, the RGB-D camera, the retrieval encoder, the matcher, the fallback of a failed
+            transfer. `AffordTrajConfig.anchor` hands them to the step as one `AnchorSettings`.
         rgbd_perception_path: Real arms: the `meta/affordtraj_enrich.json` of the dataset `affordtraj-enrich`
             wrote (or that dataset's root). Adds the `affordtraj_rgbd_perception` preprocessor step, which
             at rollout makes the point cloud and the tracked object pose from the robot's RGB-D frames with
@@ -388,12 +380,7 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(
                 f"`num_inference_steps` ({self.num_inference_steps}) must be in [1, num_train_timesteps]."
             )
-        if self.anchor_mode not in ("perception", "privileged"):
-            raise ValueError(f"`anchor_mode` must be 'perception' or 'privileged', got {self.anchor_mode!r}.")
-        if self.anchor_transfer_fallback not in ("memory_contact", "error"):
-            raise ValueError(
-                f"`anchor_transfer_fallback` must be 'memory_contact' or 'error', got {self.anchor_transfer_fallback!r}."
-            )
+        self.anchor  # noqa: B018  (`AnchorSettings` validates the anchor_* fields)
         if self.trajectory_training_source not in TRAJECTORY_SOURCES:
             raise ValueError(
                 f"`trajectory_training_source` must be one of {TRAJECTORY_SOURCES}, "
@@ -452,24 +439,6 @@ class AffordTrajConfig(PreTrainedConfig):
         ):
             if getattr(self, name) < 1:
                 raise ValueError(f"`{name}` must be >= 1, got {getattr(self, name)}.")
-        if self.anchor_image_encoder not in IMAGE_ENCODERS:
-            raise ValueError(
-                f"`anchor_image_encoder` must be one of {IMAGE_ENCODERS}, got {self.anchor_image_encoder!r}."
-            )
-        if self.anchor_matcher not in MATCHERS:
-            raise ValueError(f"`anchor_matcher` must be one of {MATCHERS}, got {self.anchor_matcher!r}.")
-        if self.anchor_image_encoder == "clip" and not self.anchor_image_encoder_path:
-            raise ValueError(
-                "`anchor_image_encoder='clip'` needs `anchor_image_encoder_path` (a local CLIP directory)."
-            )
-        if (
-            self.anchor_mode == "perception"
-            and self.anchor_matcher == "dinov2"
-            and not self.anchor_matcher_path
-        ):
-            raise ValueError(
-                "`anchor_matcher='dinov2'` needs `anchor_matcher_path` (a local DINOv2 directory)."
-            )
         uses_anchor = OBS_CONTACT_POINT in (
             self.conditioning_spec.static_key,
             self.conditioning_spec.anchor_key,
@@ -487,6 +456,18 @@ class AffordTrajConfig(PreTrainedConfig):
             )
         if self.trajectory_d_model % self.trajectory_num_heads != 0:
             raise ValueError("`trajectory_d_model` must be divisible by `trajectory_num_heads`.")
+
+    @property
+    def anchor(self) -> AnchorSettings:
+        """The `anchor_<name>` fields as the anchor step's settings (the others at `AnchorSettings`' defaults)."""
+        prefix = "anchor_"
+        return AnchorSettings(
+            **{
+                f.name.removeprefix(prefix): getattr(self, f.name)
+                for f in fields(self)
+                if f.name.startswith(prefix)
+            }
+        )
 
     @property
     def conditioning_spec(self) -> ConditioningSpec:

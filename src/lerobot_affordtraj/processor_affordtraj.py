@@ -33,24 +33,16 @@ def make_anchor_step(config: AffordTrajConfig) -> AffordTrajAnchorStep:
         produce_initial_pose=spec.static_held,
         produce_replay=spec.trajectory == "replay",
         replay_horizon=config.affordance_horizon,
-        mode=config.anchor_mode,
-        camera=config.anchor_camera,
-        target_segmentation_ids=list(config.anchor_target_segmentation_ids or []) or None,
-        image_encoder=config.anchor_image_encoder,
-        image_encoder_path=config.anchor_image_encoder_path,
-        matcher=config.anchor_matcher,
-        matcher_path=config.anchor_matcher_path,
-        transfer_fallback=config.anchor_transfer_fallback,
-        task=config.anchor_task,
+        settings=config.anchor,
     )
     if config.affordance_memory_path:
         from .affordance.memory import load_memory
 
         memory = load_memory(config.affordance_memory_path)
-        if memory.encoder != config.anchor_image_encoder:
+        if memory.encoder != config.anchor.image_encoder:
             raise ValueError(
                 f"{config.affordance_memory_path} was built with image encoder {memory.encoder!r}; set "
-                f"--policy.anchor_image_encoder={memory.encoder} or rebuild the memory."
+                f"--policy.anchor.image_encoder={memory.encoder} or rebuild the memory."
             )
         step.set_memory(memory)
     return step

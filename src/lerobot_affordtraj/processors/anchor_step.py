@@ -33,7 +33,7 @@ falls back is a WARNING the first time and at the 10th, 100th, ... with the runn
 
 import logging
 from collections import Counter
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 import numpy as np
@@ -46,6 +46,8 @@ from torch import Tensor
 from ..affordance.anchor import ANCHOR_MODES, TRANSFER_FALLBACKS, Anchor, batched, estimate_anchor, rgbd_view
 from ..affordance.memory import OPTIONAL_STATE_KEYS, STATE_KEYS, AffordanceMemory
 from ..constants import (
+    IMAGE_ENCODERS,
+    MATCHERS,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
     OBS_EPISODE_STEP,
@@ -62,42 +64,43 @@ logger = logging.getLogger(__name__)
 ANCHOR_STEP_NAME = "affordtraj_anchor"
 
 
-@ProcessorStepRegistry.register(name=ANCHOR_STEP_NAME)
-@dataclass
-class AffordTrajAnchorStep(ProcessorStep):
-    """Per-episode anchor contact point and target frame (module docstring).
+def _as_tuple(value, depth: int = 1):
+    """JSON lists (a saved config) -> the tuples a frozen settings object holds; None stays None."""
+    if value is None:
+        return None
+    return tuple(_as_tuple(v, depth - 1) if depth > 1 else v for v in value)
+
+
+@dataclass(frozen=True)
+class AnchorSettings:
+    """How the anchor contact is placed at inference: the user-facing options of the `affordtraj_anchor`
+    step, validated here and only here. The policy config spells them `anchor_<field>`
+    (`--policy.anchor_mode=...`) and hands them over as `AffordTrajConfig.anchor`.
 
     Attributes:
-        produce_contact: Write `observation.contact_point` (conditionings that read it).
-        produce_target_pose: Write `observation.target_pose` = the first pose (pose-trajectory conditionings).
-        produce_initial_pose: Write `observation.initial_object_pose` = the first pose (AffordDP).
-        produce_replay: Write `observation.affordance_trajectory` = the retrieved demo's replayed contact
-            trajectory (AffordDP; the memory must hold the demos' motions).
-        replay_horizon: H of the replayed trajectory.
-        mode: "perception" (retrieval + correspondence + depth) or "privileged" (retrieval, then the
-            demo's object-frame contact; simulation only).
-        camera: Camera name whose `observation.images.<cam>`, `<cam>_depth`, `<cam>_mask` or
-            `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world` keys are read.
+        mode: "perception" (retrieval, dense correspondence, depth back-projection; the default wherever
+            RGB-D exists) or "privileged" (retrieval, then the demo's object-frame contact; simulation with
+            ground-truth poses).
+        camera: Camera whose RGB-D view is read (`observation.images.<cam>`, `observation.<cam>_depth`,
+            `_mask` or `_segmentation`, `_intrinsics`, `_cam_to_world`).
         target_segmentation_ids: Ids of the target object in `<cam>_segmentation` (when no `<cam>_mask`).
-        image_encoder, image_encoder_path: Retrieval embedding backend ("color_shape" | "clip") and
-            its local weights directory. Must be the encoder the memory was built with.
-        matcher, matcher_path: Correspondence backend ("sift_ransac" | "dinov2") and its weights directory.
-        transfer_fallback: "memory_contact" (warn, use the retrieved demo's contact) or "error".
-        task: Task label to retrieve with; None uses the transition's `task` (the env's description).
-        episode_start_jump: Pose jump (m) that marks an episode start when no `episode_step` key is
-            present; 0 disables.
-        camera_intrinsics, camera_cam_to_world: Static calibration used when the observation carries none.
-        memory_tasks, memory_encoder: The memory's task labels and encoder (its tensors are the state).
+        image_encoder: Retrieval embedding: "color_shape" (no weights) or "clip". Must be the encoder the
+            memory was built with.
+        image_encoder_path: Local directory of the CLIP weights (for "clip").
+        matcher: Correspondence: "sift_ransac" (no weights) or "dinov2".
+        matcher_path: Local directory of the DINOv2 weights (for "dinov2").
+        transfer_fallback: On a failed transfer: "memory_contact" (warn, use the retrieved demo's
+            object-frame contact) or "error".
+        task: Task label used for retrieval; None takes the env's/robot's task string.
+        episode_start_jump: Object-pose jump (m) between consecutive frames that marks an episode start when
+            the observation has no `observation.episode_step`; 0 disables.
+        camera_intrinsics: (3, 3) static K used when the observation carries no `<cam>_intrinsics`.
+        camera_cam_to_world: (4, 4) static camera-to-world (m) used when it carries no `<cam>_cam_to_world`.
     """
 
-    produce_contact: bool = True
-    produce_target_pose: bool = True
-    produce_initial_pose: bool = False
-    produce_replay: bool = False
-    replay_horizon: int = 4
     mode: str = "perception"
     camera: str | None = None
-    target_segmentation_ids: list[int] | None = None
+    target_segmentation_ids: tuple[int, ...] | None = None
     image_encoder: str = "color_shape"
     image_encoder_path: str | None = None
     matcher: str = "sift_ransac"
@@ -105,18 +108,97 @@ class AffordTrajAnchorStep(ProcessorStep):
     transfer_fallback: str = "memory_contact"
     task: str | None = None
     episode_start_jump: float = 0.05
-    camera_intrinsics: list[list[float]] | None = None
-    camera_cam_to_world: list[list[float]] | None = None
+    camera_intrinsics: tuple[tuple[float, ...], ...] | None = None
+    camera_cam_to_world: tuple[tuple[float, ...], ...] | None = None
+
+    def __post_init__(self):
+        for name, depth in (
+            ("target_segmentation_ids", 1),
+            ("camera_intrinsics", 2),
+            ("camera_cam_to_world", 2),
+        ):
+            object.__setattr__(self, name, _as_tuple(getattr(self, name), depth))
+        choices = {
+            "mode": ANCHOR_MODES,
+            "transfer_fallback": TRANSFER_FALLBACKS,
+            "image_encoder": IMAGE_ENCODERS,
+            "matcher": MATCHERS,
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"`anchor_{name}` must be one of {allowed}, got {getattr(self, name)!r}.")
+        if self.image_encoder == "clip" and not self.image_encoder_path:
+            raise ValueError(
+                "`anchor_image_encoder='clip'` needs `anchor_image_encoder_path` (a local CLIP directory)."
+            )
+        if self.mode == "perception" and self.matcher == "dinov2" and not self.matcher_path:
+            raise ValueError(
+                "`anchor_matcher='dinov2'` needs `anchor_matcher_path` (a local DINOv2 directory)."
+            )
+        if self.episode_start_jump < 0:
+            raise ValueError(
+                f"`anchor_episode_start_jump` must be >= 0 (0 disables), got {self.episode_start_jump}."
+            )
+        for name, shape in (("camera_intrinsics", (3, 3)), ("camera_cam_to_world", (4, 4))):
+            value = getattr(self, name)
+            if value is not None and (len(value) != shape[0] or any(len(row) != shape[1] for row in value)):
+                raise ValueError(f"`anchor_{name}` must be a {shape} matrix, got {value!r}.")
+
+
+ANCHOR_SETTING_NAMES = tuple(f.name for f in fields(AnchorSettings))
+
+
+def _fold_flat_settings(config: dict) -> dict:
+    """Step JSON saved before `AnchorSettings` existed holds the options flat (`mode`, `camera`, ...):
+    move them into `settings` (a value already there wins)."""
+    flat = {n: config.pop(n) for n in ANCHOR_SETTING_NAMES if n in config}
+    if flat:
+        nested = config.get("settings") or {}
+        config["settings"] = {**flat, **(asdict(nested) if isinstance(nested, AnchorSettings) else nested)}
+    return config
+
+
+@dataclass
+class _AnchorStepFields(ProcessorStep):
+    """Per-episode anchor contact point and target frame (module docstring).
+
+    Attributes:
+        settings: The user-facing options (`AnchorSettings`; a dict when read from a saved config).
+        produce_contact: Write `observation.contact_point` (conditionings that read it).
+        produce_target_pose: Write `observation.target_pose` = the first pose (pose-trajectory conditionings).
+        produce_initial_pose: Write `observation.initial_object_pose` = the first pose (AffordDP).
+        produce_replay: Write `observation.affordance_trajectory` = the retrieved demo's replayed contact
+            trajectory (AffordDP; the memory must hold the demos' motions).
+        replay_horizon: H of the replayed trajectory.
+        memory_tasks, memory_encoder: The memory's task labels and encoder (its tensors are the state).
+    """
+
+    settings: AnchorSettings = field(default_factory=AnchorSettings)
+    produce_contact: bool = True
+    produce_target_pose: bool = True
+    produce_initial_pose: bool = False
+    produce_replay: bool = False
+    replay_horizon: int = 4
     memory_tasks: list[str] = field(default_factory=list)
     memory_encoder: str = ""
 
+    def __post_init__(self):  # the generated __init__ calls it; AffordTrajAnchorStep's does the work
+        pass
+
+
+@ProcessorStepRegistry.register(name=ANCHOR_STEP_NAME)
+class AffordTrajAnchorStep(_AnchorStepFields):
+    __doc__ = _AnchorStepFields.__doc__
+
+    def __init__(self, **kwargs):
+        # Keyword-only; preprocessor JSON saved before `AnchorSettings` holds the options flat.
+        super().__init__(**_fold_flat_settings(kwargs))
+
     def __post_init__(self):
-        if self.mode not in ANCHOR_MODES:
-            raise ValueError(f"affordtraj_anchor.mode={self.mode!r}: use one of {ANCHOR_MODES}.")
-        if self.transfer_fallback not in TRANSFER_FALLBACKS:
-            raise ValueError(
-                f"affordtraj_anchor.transfer_fallback={self.transfer_fallback!r}: use {TRANSFER_FALLBACKS}."
-            )
+        if isinstance(self.settings, dict):
+            self.settings = AnchorSettings(**self.settings)
+        elif not isinstance(self.settings, AnchorSettings):
+            raise TypeError(f"affordtraj_anchor.settings must be AnchorSettings, got {type(self.settings)}.")
         self.memory = AffordanceMemory(tasks=list(self.memory_tasks), encoder=self.memory_encoder)
         self._encoder = self._matcher = None
         self.method_counts: Counter[str] = Counter()  # anchors of this run by method (not reset per episode)
@@ -141,7 +223,9 @@ class AffordTrajAnchorStep(ProcessorStep):
         return list(self._anchors)
 
     def get_config(self) -> dict[str, Any]:
-        return {f.name: getattr(self, f.name) for f in fields(self)}  # every field is JSON; tensors are state
+        config = {f.name: getattr(self, f.name) for f in fields(self)}  # JSON; the memory's tensors are state
+        config["settings"] = asdict(self.settings)
+        return config
 
     def state_dict(self) -> dict[str, Tensor]:
         if len(self.memory) == 0:
@@ -170,14 +254,16 @@ class AffordTrajAnchorStep(ProcessorStep):
             from ..affordance.image_encoders import make_image_encoder
             from ..affordance.transfer import make_matcher
 
-            if self.memory.encoder and self.memory.encoder != self.image_encoder:
+            if self.memory.encoder and self.memory.encoder != self.settings.image_encoder:
                 raise ValueError(
                     f"the affordance memory was built with image encoder {self.memory.encoder!r} but the step "
-                    f"uses {self.image_encoder!r}: rebuild the memory or set image_encoder={self.memory.encoder!r}."
+                    f"uses {self.settings.image_encoder!r}: rebuild the memory or set image_encoder={self.memory.encoder!r}."
                 )
-            self._encoder = make_image_encoder(self.image_encoder, self.image_encoder_path)
+            self._encoder = make_image_encoder(self.settings.image_encoder, self.settings.image_encoder_path)
             self._matcher = (
-                make_matcher(self.matcher, self.matcher_path) if self.mode == "perception" else None
+                make_matcher(self.settings.matcher, self.settings.matcher_path)
+                if self.settings.mode == "perception"
+                else None
             )
         return self._encoder, self._matcher
 
@@ -244,14 +330,14 @@ class AffordTrajAnchorStep(ProcessorStep):
         if OBS_EPISODE_STEP in obs:
             step = torch.as_tensor(obs[OBS_EPISODE_STEP]).reshape(b, -1)[:, 0].cpu()
             return (step < 0.5).tolist()
-        if self.episode_start_jump > 0 and self._last_pose is not None:
+        if self.settings.episode_start_jump > 0 and self._last_pose is not None:
             jump = (pose[:, :3] - self._last_pose[:, :3]).norm(dim=-1)
-            return (jump > self.episode_start_jump).tolist()
+            return (jump > self.settings.episode_start_jump).tolist()
         return [False] * b
 
     def _tasks(self, transition, b: int) -> list[str]:
-        if self.task is not None:
-            return [self.task] * b
+        if self.settings.task is not None:
+            return [self.settings.task] * b
         task = (transition.get(TransitionKey.COMPLEMENTARY_DATA) or {}).get("task")
         if task is None:
             raise ValueError("affordtraj_anchor: the transition has no 'task'; set the step's `task` field.")
@@ -262,10 +348,17 @@ class AffordTrajAnchorStep(ProcessorStep):
         self._steps[b] = 0
         if not (self.produce_contact or self.produce_replay):
             return
-        view = self._view(obs, b) if self.camera else None
+        view = self._view(obs, b) if self.settings.camera else None
         encoder, matcher = self._backends() if view is not None else (None, None)
         anchor = estimate_anchor(
-            self.memory, task, pose[b].numpy(), view, encoder, matcher, self.mode, self.transfer_fallback
+            self.memory,
+            task,
+            pose[b].numpy(),
+            view,
+            encoder,
+            matcher,
+            self.settings.mode,
+            self.settings.transfer_fallback,
         )
         self._anchors[b] = anchor
         self.method_counts[anchor.method] += 1
@@ -306,10 +399,10 @@ class AffordTrajAnchorStep(ProcessorStep):
     def _view(self, obs: dict, b: int) -> RGBDView:
         return rgbd_view(
             obs,
-            self.camera,
+            self.settings.camera,
             b,
-            self.target_segmentation_ids,
-            need_depth=self.mode == "perception",
-            intrinsics=self.camera_intrinsics,
-            cam_to_world=self.camera_cam_to_world,
+            self.settings.target_segmentation_ids,
+            need_depth=self.settings.mode == "perception",
+            intrinsics=self.settings.camera_intrinsics,
+            cam_to_world=self.settings.camera_cam_to_world,
         )
