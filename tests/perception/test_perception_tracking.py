@@ -186,6 +186,11 @@ def test_geometry_helpers_validate():
     assert metres.shape == (2, 3) and metres.dtype == np.float32 and np.allclose(metres, 1.5)
     with pytest.raises(ValueError, match="cam_to_world must be rigid"):
         PinholeCamera(np.eye(3), np.diag([1.0, 1.0, -1.0, 1.0]))
+    with pytest.raises(
+        ValueError, match="cam_to_world must be rigid"
+    ):  # a scale: the calibration files' tolerance
+        PinholeCamera(np.eye(3), np.diag([1.0, 1.0, 1.001, 1.0]))
+    PinholeCamera(np.eye(3), np.diag([1.0, 1.0, 1.00001, 1.0]))  # 5 written decimals pass, as in the files
     with pytest.raises(ValueError, match="positive focal"):
         PinholeCamera(np.zeros((3, 3)))
     camera = PinholeCamera(np.array([[100.0, 0, 2], [0, 100, 1.5], [0, 0, 1]]))

@@ -36,8 +36,8 @@ from typing import Any
 
 import numpy as np
 
-#: Largest accepted |R^T R - I| entry and |det R - 1| of a calibration rotation.
-ROTATION_TOL = 1e-4
+from ..geometry.se3 import ROTATION_TOL, rotation_defect
+
 #: Largest accepted | |q| - 1 | of a calibration quaternion.
 QUATERNION_TOL = 1e-3
 #: Largest accepted camera-to-base translation norm, metres.
@@ -167,8 +167,7 @@ def validate_camera_to_base(matrix: Any, source: str = "(in memory)") -> np.ndar
     if not np.allclose(t[3], [0.0, 0.0, 0.0, 1.0], atol=1e-9, rtol=0.0):
         raise _fail(source, f"the last row of the 4x4 transform must be [0, 0, 0, 1], got {t[3].tolist()}")
     rot = t[:3, :3]
-    ortho_err = float(np.abs(rot.T @ rot - np.eye(3)).max())
-    det = float(np.linalg.det(rot))
+    ortho_err, det = rotation_defect(rot)
     if ortho_err > ROTATION_TOL or abs(det - 1.0) > ROTATION_TOL:
         hint = " (a reflection: check the axis convention)" if det < 0 else ""
         raise _fail(

@@ -3,6 +3,10 @@ the target object), depth units and object clouds. OpenCV camera axes (x right, 
 is metres in memory, millimetres (uint16) where LeRobot stores it.
 
 Back-projection itself is `pointcloud.depth_to_points` (the one used for the policy's point cloud).
+The camera driver's `cameras.calibration` types are what a recording stores about its camera (the
+extrinsics file with serial number and path, librealsense intrinsics with distortion); everything that
+computes with a camera reads that record as a `PinholeCamera` (`from_record`), checked by the same
+rotation test (`se3.rotation_defect`, `se3.ROTATION_TOL`).
 """
 
 from dataclasses import dataclass
@@ -10,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pointcloud import depth_to_points
+from .se3 import ROTATION_TOL, rotation_defect
 
 #: Depth units of RealSense D4xx z16 frames (the `_depth` images LeRobot records): 1 mm.
 D4XX_DEPTH_SCALE = 0.001
@@ -40,8 +45,8 @@ class PinholeCamera:
             raise ValueError(
                 f"PinholeCamera.cam_to_world must be a finite (4, 4) transform, got shape {t.shape}."
             )
-        r = t[:3, :3]
-        if not np.allclose(r @ r.T, np.eye(3), atol=1e-4) or np.linalg.det(r) < 0:
+        ortho_err, det = rotation_defect(t[:3, :3])
+        if ortho_err > ROTATION_TOL or abs(det - 1.0) > ROTATION_TOL:
             raise ValueError(
                 "PinholeCamera.cam_to_world must be rigid: its rotation block is not orthonormal with det +1 "
                 "(check the extrinsic calibration, and that it is camera-to-world, not a projection)."

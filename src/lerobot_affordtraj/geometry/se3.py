@@ -9,6 +9,9 @@ import torch
 from torch import Tensor
 
 QUAT_EPS = 1e-8
+#: Largest accepted |R^T R - I| entry and |det R - 1| of a rotation read from outside (calibration files,
+#: camera records): numbers written with 4-5 decimals pass, a shear, a scale or a reflection does not.
+ROTATION_TOL = 1e-4
 
 
 def quat_normalize(q: Tensor, eps: float = QUAT_EPS) -> Tensor:
@@ -183,6 +186,13 @@ def perturb_poses(
     angle = torch.deg2rad(torch.tensor(rotation_std_deg, dtype=poses.dtype)) * randn(*lead, 1)
     dq = torch.cat([torch.cos(angle / 2), axis * torch.sin(angle / 2)], dim=-1)
     return torch.cat([t, quat_canonical(quat_mul(dq, poses[..., 3:]))], dim=-1)
+
+
+def rotation_defect(rotation: np.ndarray) -> tuple[float, float]:
+    """(max |R^T R - I|, det R) of a (3, 3) block: (0, 1) for an exact rotation, det < 0 for a reflection.
+    A block is a rotation within `ROTATION_TOL` when both the first and |det - 1| are at most it."""
+    r = np.asarray(rotation, dtype=np.float64)
+    return float(np.abs(r.T @ r - np.eye(3)).max()), float(np.linalg.det(r))
 
 
 def matrix_to_quat(rotation: np.ndarray) -> np.ndarray:
