@@ -19,10 +19,9 @@ between episodes) forgets the tracked object. Observations that already carry `o
 (training batches) pass through untouched.
 """
 
-import json
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -33,11 +32,17 @@ from lerobot.processor import ProcessorStep, ProcessorStepRegistry
 from ..constants import OBS_OBJECT_CENTER, OBS_OBJECT_POSE, OBS_POINTCLOUD, OBS_TARGET_POSE, CameraKeys
 from ..geometry.camera import stored_depth_to_metres
 
+if TYPE_CHECKING:
+    from ..perception.rgbd_perception import PerceptionSettings
+
 RGBD_PERCEPTION_STEP_NAME = "affordtraj_rgbd_perception"
 
 
-def load_perception_settings(path: str | Path) -> dict:
+def load_perception_settings(path: str | Path) -> "PerceptionSettings":
     """The `perception` block of an enriched dataset's `meta/affordtraj_enrich.json` (or of that file's dir)."""
+    from ..checkpoint_files import read_json
+    from ..perception.rgbd_perception import PerceptionSettings
+
     path = Path(path)
     if path.is_dir():
         path = path / "meta" / "affordtraj_enrich.json"
@@ -46,7 +51,14 @@ def load_perception_settings(path: str | Path) -> dict:
             f"{path} not found: --policy.rgbd_perception_path must name the affordtraj_enrich.json that "
             "affordtraj-enrich wrote (or the enriched dataset's root)."
         )
-    return json.loads(path.read_text())["perception"]
+    block = read_json(path, "enrichment record").get("perception")
+    try:
+        return PerceptionSettings(**block)
+    except TypeError as e:
+        raise ValueError(
+            f"{path}: its `perception` block is not the settings affordtraj-enrich writes ({e}); "
+            "re-run affordtraj-enrich, or point --policy.rgbd_perception_path at the file it wrote."
+        ) from None
 
 
 @ProcessorStepRegistry.register(name=RGBD_PERCEPTION_STEP_NAME)
@@ -55,10 +67,11 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
     """Camera frames → point cloud and tracked object pose at rollout (module docstring).
 
     Attributes:
-        settings: `perception.rgbd_perception.PerceptionSettings` as a dict (camera, prompt, backends, crop, N, calibration).
+        settings: `perception.rgbd_perception.PerceptionSettings` (camera, prompt, backends, crop, N,
+            calibration); a dict when read from the step's JSON.
     """
 
-    settings: dict[str, Any] = field(default_factory=dict)
+    settings: "PerceptionSettings | dict" = field(default_factory=dict)
     _envs: list = field(default_factory=list, init=False, repr=False)
 
     def __post_init__(self):
@@ -68,14 +81,14 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
             raise ValueError(
                 f"{RGBD_PERCEPTION_STEP_NAME}: `settings` are empty; build it from affordtraj_enrich.json."
             )
-        self._settings = PerceptionSettings(**self.settings)
-        self._keys = CameraKeys(self._settings.camera)
-        self._env(
-            0
-        )  # env 0's perception, built now: fails at construction (bad backend/calibration), not mid-rollout
+        if isinstance(self.settings, dict):  # the step's JSON in a checkpoint
+            self.settings = PerceptionSettings(**self.settings)
+        self._keys = CameraKeys(self.settings.camera)
+        # env 0's perception, built now: fails at construction (bad backend/calibration), not mid-rollout
+        self._env(0)
 
     def get_config(self) -> dict[str, Any]:
-        return {"settings": self.settings}
+        return {"settings": asdict(self.settings)}
 
     def reset(self) -> None:
         for env in self._envs:
@@ -86,7 +99,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
         self, features: dict[PipelineFeatureType, dict[str, PolicyFeature]]
     ) -> dict[PipelineFeatureType, dict[str, PolicyFeature]]:
         obs = features.setdefault(PipelineFeatureType.OBSERVATION, {})
-        n = self._settings.num_points
+        n = self.settings.num_points
         obs.setdefault(OBS_POINTCLOUD, PolicyFeature(type=FeatureType.STATE, shape=(n, 6)))
         obs.setdefault(OBS_OBJECT_POSE, PolicyFeature(type=FeatureType.STATE, shape=(7,)))
         obs.setdefault(OBS_OBJECT_CENTER, PolicyFeature(type=FeatureType.STATE, shape=(3,)))
@@ -94,7 +107,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
 
     def _env(self, b: int) -> list:
         while len(self._envs) <= b:
-            s = self._settings
+            s = self.settings
             self._envs.append([s.perception()] + ([s.perception(s.target_prompt)] if s.target_prompt else []))
         return self._envs[b]
 
@@ -108,7 +121,7 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
             if key not in obs:
                 raise ValueError(
                     f"{RGBD_PERCEPTION_STEP_NAME}: the observation has no {key!r} (keys: {sorted(obs)}). The robot must "
-                    f"have an RGB-D camera named {self._settings.camera!r} (colour and `_depth`), as when recording."
+                    f"have an RGB-D camera named {self.settings.camera!r} (colour and `_depth`), as when recording."
                 )
         images, depths = obs[keys.image], obs[depth_key]
         batch = images.shape[0]
