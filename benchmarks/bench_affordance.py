@@ -2,13 +2,13 @@
 
     .venv/bin/python benchmarks/bench_affordance.py [--repeats 10]
 
-Stages: the real `affordtraj_anchor` step at an episode start (perception: retrieval + SIFT transfer on
-the synthetic 192x192 RGB-D view) and on the frames after it; retrieval (once per episode: colour/shape embedding of a 128x128 crop + nearest neighbour in a
-60-entry memory), contact transfer (SIFT + RANSAC between two crops, back-projection), pose DDIM
-(the default MLP denoiser, 10 steps), propagation, and the action DDIM (10 steps) with the trajectory
-encoder, for the small and paper presets at batch 1. The per-chunk path is pose DDIM + propagation +
-action DDIM. The small preset is also timed with the paper's pose sampler (U-Net, 50 DDIM steps) and
-with one torch thread, side by side, to show what the per-chunk latency is made of.
+Stages: the real `affordtraj_anchor` step at an episode start (perception: retrieval + SIFT transfer on the
+synthetic 192x192 RGB-D view) and on the frames after it; retrieval (once per episode: colour/shape embedding
+of a 128x128 crop + nearest neighbour in a 60-entry memory), contact transfer (SIFT + RANSAC between two
+crops, back-projection), pose DDIM (the default MLP denoiser, 10 steps), propagation, and the action DDIM (10
+steps) with the trajectory encoder, for the small and paper presets at batch 1. The per-chunk path is pose
+DDIM + propagation + action DDIM. The small preset is also timed with the paper's pose sampler (U-Net, 50 DDIM
+steps) and with one torch thread, side by side, to show what the per-chunk latency is made of.
 """
 
 import argparse
@@ -94,10 +94,12 @@ def main():
 
     print("\n== once per episode ==")
     print(
-        f"retrieval (crop + colour/shape embedding + NN in 60 entries): {median_ms(retrieval, args.repeats):7.2f} ms"
+        "retrieval (crop + colour/shape embedding + NN in 60 entries): "
+        f"{median_ms(retrieval, args.repeats):7.2f} ms"
     )
     print(
-        f"retrieval + SIFT/RANSAC transfer + back-projection:          {median_ms(transfer, args.repeats):7.2f} ms"
+        "retrieval + SIFT/RANSAC transfer + back-projection:          "
+        f"{median_ms(transfer, args.repeats):7.2f} ms"
     )
 
     variants = [
@@ -123,12 +125,14 @@ def main():
             )
         print(f"\n== per 8-action chunk, preset {preset} {overrides or ''} (batch 1) ==")
         print(
-            f"pose DDIM ({policy.config.pose_denoiser}, {model.pose_model.num_inference_steps} steps): {pose_ms:8.2f} ms"
+            f"pose DDIM ({policy.config.pose_denoiser}, {model.pose_model.num_inference_steps} steps): "
+            f"{pose_ms:8.2f} ms"
         )
         print(f"propagation:                {prop_ms:8.3f} ms")
         print(f"action DDIM (10 steps, incl. encoders and the pose DDIM inside encode): {act_ms:8.2f} ms")
         print(
-            f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms (the action timing already contains the pose DDIM)"
+            f"per-chunk path total ~ {act_ms + prop_ms:8.2f} ms "
+            "(the action timing already contains the pose DDIM)"
         )
         if preset == "small" and not overrides:
             threads = torch.get_num_threads()
@@ -175,11 +179,13 @@ def anchor_step_timings(repeats: int) -> None:
         return step({TransitionKey.OBSERVATION: obs, TransitionKey.COMPLEMENTARY_DATA: complementary})
 
     print(
-        f"episode start (crop, embed, retrieve, SIFT transfer, back-project): {median_ms(lambda: call(start), repeats):7.2f} ms"
+        "episode start (crop, embed, retrieve, SIFT transfer, back-project): "
+        f"{median_ms(lambda: call(start), repeats):7.2f} ms"
     )
     call(start)
     print(
-        f"later frames (carry c~ with the tracked pose):                    {median_ms(lambda: call(later), repeats):7.3f} ms"
+        "later frames (carry c~ with the tracked pose):                    "
+        f"{median_ms(lambda: call(later), repeats):7.3f} ms"
     )
 
 

@@ -30,14 +30,15 @@ def main():
             wall = time.perf_counter() - t0
             rows.append(
                 f"{task:22s} {r.succeeded}/{r.attempted} ok, mean length {r.mean_length:5.1f} steps, "
-                f"simulate {r.seconds_per_episode:5.2f} s/episode, label+write {r.seconds_writing:5.2f} s/episode, "
-                f"wall {wall:5.1f} s (incl. env creation and finalize)"
+                f"simulate {r.seconds_per_episode:5.2f} s/episode, label+write {r.seconds_writing:5.2f} "
+                f"s/episode, wall {wall:5.1f} s (incl. env creation and finalize)"
             )
             if r.planner:
                 planned = int(r.planner["planner"].split("/")[0])
                 rows.append(
-                    f"{'':22s} planner {r.planner['planner']} seeds ok, conversion {r.planner['conversion']}, "
-                    f"plan+convert {r.planner['seconds_plan_and_convert'] / max(planned, 1):5.2f} s per planned demo"
+                    f"{'':22s} planner {r.planner['planner']} seeds ok, conversion "
+                    f"{r.planner['conversion']}, plan+convert "
+                    f"{r.planner['seconds_plan_and_convert'] / max(planned, 1):5.2f} s per planned demo"
                 )
     print("\n".join(rows))
 

@@ -4,11 +4,12 @@ LeRobot's in-tree `diffusion` policy at the same U-Net size. Prints numbers; ass
     .venv/bin/python benchmarks/bench_policy.py [--repeats 5] [--device cpu]
 
 Feature sizes mimic the ManiSkill3 setup: 512-point clouds, state 16 (qpos 9 + TCP pose 7), action 4
-(pd_ee_delta_pos + gripper), H = 4. The `full` policy's training step includes the pose-trajectory
-model's loss and its chunk latency the pose model's 50-step DDIM (both models live in the policy). LeRobot's diffusion policy needs an image or an environment state;
-it gets a 64-dim environment state (the width of our point feature), so the comparison isolates
-what the affordtraj encoders (DP3 point encoder, MLPs, trajectory Transformer) add to the shared U-Net.
-Timings interleave the two policies in one run (this machine is noisy) and report medians.
+(pd_ee_delta_pos + gripper), H = 4. The `full` policy's training step includes the pose-trajectory model's
+loss and its chunk latency the pose model's 50-step DDIM (both models live in the policy). LeRobot's diffusion
+policy needs an image or an environment state; it gets a 64-dim environment state (the width of our point
+feature), so the comparison isolates what the affordtraj encoders (DP3 point encoder, MLPs, trajectory
+Transformer) add to the shared U-Net. Timings interleave the two policies in one run (this machine is noisy)
+and report medians.
 """
 
 import argparse
@@ -178,11 +179,13 @@ def main():
             del p
     for name, dims, emb in (("small", (64, 128, 256), 64), ("paper", (512, 1024, 2048), 128)):
         print(
-            f"lerobot diffusion, U-Net {name} {dims}: {count(diffusion_policy(dims, emb, 'cpu')) / 1e6:8.2f} M"
+            f"lerobot diffusion, U-Net {name} {dims}: "
+            f"{count(diffusion_policy(dims, emb, 'cpu')) / 1e6:8.2f} M"
         )
 
     print(
-        f"\n== small preset: train step at batch {args.batch_size}, chunk latency (medians of {args.repeats}) =="
+        f"\n== small preset: train step at batch {args.batch_size}, chunk latency (medians of "
+        f"{args.repeats}) =="
     )
     ours = affordtraj_policy("small", "full", dev)
     theirs = diffusion_policy((64, 128, 256), 64, dev)

@@ -147,7 +147,8 @@ def main():
             for k, c in s[metric].items():
                 print(
                     f"  {metric:14s} {k}: {c['model']['mean']:6.2f} / {c['hold']['mean']:6.2f} / "
-                    f"{c['constant_velocity']['mean']:6.2f}   model-CV [{c['model-constant_velocity']['lo']:6.2f}, "
+                    f"{c['constant_velocity']['mean']:6.2f}   model-CV "
+                    f"[{c['model-constant_velocity']['lo']:6.2f}, "
                     f"{c['model-constant_velocity']['hi']:6.2f}]  model-hold [{c['model-hold']['lo']:6.2f}, "
                     f"{c['model-hold']['hi']:6.2f}]"
                 )

@@ -139,8 +139,8 @@ def _fail(source: str, problem: str) -> ValueError:
     return ValueError(
         f"Camera calibration {source}: {problem}. Expected JSON (metres) with either "
         f'"{MATRIX_KEY}": a 4x4 row-major list whose last row is [0, 0, 0, 1], or "{TRANSLATION_KEY}": '
-        f'[x, y, z] with "{QUATERNION_KEY}": [qw, qx, qy, qz]; see lerobot_affordtraj/cameras/calibration.py. '
-        "Fix the file (or recalibrate) and retry."
+        f'[x, y, z] with "{QUATERNION_KEY}": [qw, qx, qy, qz]; see '
+        "lerobot_affordtraj/cameras/calibration.py. Fix the file (or recalibrate) and retry."
     )
 
 
@@ -172,8 +172,8 @@ def validate_camera_to_base(matrix: Any, source: str = "(in memory)") -> np.ndar
         hint = " (a reflection: check the axis convention)" if det < 0 else ""
         raise _fail(
             source,
-            f"the 3x3 rotation block is not a rotation{hint}: max |R^T R - I| = {ortho_err:.2e}, det = {det:.6f} "
-            f"(tolerance {ROTATION_TOL:g}); write the rotation with more decimals",
+            f"the 3x3 rotation block is not a rotation{hint}: max |R^T R - I| = {ortho_err:.2e}, det = "
+            f"{det:.6f} (tolerance {ROTATION_TOL:g}); write the rotation with more decimals",
         )
     norm = float(np.linalg.norm(t[:3, 3]))
     if norm > MAX_TRANSLATION_M:
@@ -252,8 +252,9 @@ def load_camera_calibration(path: str | Path) -> CameraCalibration:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(
-            f"Camera calibration file {path} does not exist: check `calibration_path`, or write one with "
-            "lerobot_affordtraj.cameras.calibration.save_camera_calibration (format in that module's docstring)."
+            f"Camera calibration file {path} does not exist: check `calibration_path`, or "
+            "write one with lerobot_affordtraj.cameras.calibration.save_camera_calibration "
+            "(format in that module's docstring)."
         )
     source = str(path)
     try:

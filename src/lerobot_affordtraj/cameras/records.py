@@ -26,15 +26,15 @@ def write_camera_records(dataset_root: str | Path, robot_type: str, records: dic
         old = json.loads(path.read_text())
         if _calibration(old) != _calibration(content):
             raise FileExistsError(
-                f"{path} already holds a different camera calibration ({sorted(old.get('cameras', {}))}); a dataset "
-                "must not mix calibrations. Record into a new --dataset.root (or remove that file if you are sure "
-                "it is stale)."
+                f"{path} already holds a different camera calibration ({sorted(old.get('cameras', {}))}); "
+                "a dataset must not mix calibrations. Record into a new --dataset.root (or remove that "
+                "file if you are sure it is stale)."
             )
         return path
     if not path.parent.is_dir():
         raise FileNotFoundError(
-            f"camera_records_root={dataset_root} is not a LeRobot dataset root (no {path.parent}); pass the same "
-            "directory as --dataset.root."
+            f"camera_records_root={dataset_root} is not a LeRobot dataset root (no {path.parent}); "
+            "pass the same directory as --dataset.root."
         )
     path.write_text(json.dumps(content, indent=2))
     return path
@@ -52,8 +52,9 @@ def read_camera_records(dataset_root: str | Path) -> dict:
     if not path.exists():
         raise FileNotFoundError(
             f"{path} not found: the recorded dataset has no camera calibration. Record with "
-            "--robot.camera_records_root=<the --dataset.root> (our followers then store intrinsics, depth scale "
-            "and extrinsics there), or pass --camera_records=<a json of the same format> to affordtraj-enrich."
+            "--robot.camera_records_root=<the --dataset.root> (our followers then store "
+            "intrinsics, depth scale and extrinsics there), or pass --camera_records=<a json "
+            "of the same format> to affordtraj-enrich."
         )
     return json.loads(path.read_text())
 
@@ -68,7 +69,7 @@ def store_camera_records(dataset_root: str | Path | None, robot_type: str, camer
     }
     if not records:
         raise ValueError(
-            f"camera_records_root={dataset_root} is set but none of the cameras {sorted(cameras)} has a calibration "
-            "record; use the `affordtraj_realsense` camera type for the RGB-D camera."
+            f"camera_records_root={dataset_root} is set but none of the cameras {sorted(cameras)} has a "
+            "calibration record; use the `affordtraj_realsense` camera type for the RGB-D camera."
         )
     return write_camera_records(dataset_root, robot_type, records)

@@ -77,7 +77,8 @@ class SegmenterConfig(draccus.ChoiceRegistry, abc.ABC):
         _require(
             self.border_margin_px is None
             or (isinstance(self.border_margin_px, int) and self.border_margin_px >= 0),
-            f"{type(self).__name__}.border_margin_px must be None or an integer >= 0, got {self.border_margin_px}.",
+            f"{type(self).__name__}.border_margin_px must be None or an integer >= 0, "
+            f"got {self.border_margin_px}.",
         )
 
 
@@ -144,7 +145,8 @@ class TabletopSegmenterConfig(SegmenterConfig):
         if self.table_plane is not None:
             _require(
                 math.hypot(*self.table_plane[:3]) > 1e-9,
-                f"{owner}.table_plane (a, b, c, d) needs a non-zero normal (a, b, c), got {self.table_plane}.",
+                f"{owner}.table_plane (a, b, c, d) needs a non-zero normal (a, b, c), "
+                f"got {self.table_plane}.",
             )
         _check_vector(owner, "table_normal", self.table_normal, 3)
         if self.table_normal is not None:
@@ -186,8 +188,8 @@ class TabletopSegmenterConfig(SegmenterConfig):
         if self.workspace_min is not None:
             _require(
                 all(lo < hi for lo, hi in zip(self.workspace_min, self.workspace_max, strict=True)),
-                f"{owner}: workspace_min {self.workspace_min} must be below workspace_max {self.workspace_max} "
-                "on every axis.",
+                f"{owner}: workspace_min {self.workspace_min} must be below workspace_max "
+                f"{self.workspace_max} on every axis.",
             )
 
 
@@ -329,7 +331,8 @@ class IcpPoseTrackerConfig(PoseTrackerConfig):
         owner = type(self).__name__
         _require(
             self.estimation in ("auto", "point_to_plane", "point_to_point"),
-            f"{owner}.estimation must be 'auto', 'point_to_plane' or 'point_to_point', got {self.estimation!r}.",
+            f"{owner}.estimation must be 'auto', 'point_to_plane' or 'point_to_point', "
+            f"got {self.estimation!r}.",
         )
         _require(
             0 < self.planar_ratio < 1, f"{owner}.planar_ratio must be in (0, 1), got {self.planar_ratio}."
@@ -389,7 +392,8 @@ class FoundationPoseTrackerConfig(PoseTrackerConfig):
         owner = type(self).__name__
         _require(
             bool(self.mesh_path),
-            f"{owner}.mesh_path is required: FoundationPose tracks a known object mesh (.obj/.ply/.stl, metres).",
+            f"{owner}.mesh_path is required: FoundationPose tracks a known "
+            "object mesh (.obj/.ply/.stl, metres).",
         )
         for name in ("register_iterations", "track_iterations"):
             value = getattr(self, name)

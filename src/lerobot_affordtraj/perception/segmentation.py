@@ -31,11 +31,13 @@ PERCEPTION_EXTRA = "pip install 'lerobot_policy_affordtraj[perception]'"
 
 
 def check_rgbd(rgb: np.ndarray, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Validate one frame: rgb (H, W, 3) uint8 and depth (H, W) or (H, W, 1) metres -> (rgb, depth (H, W) float32)."""
+    """Validate one frame: rgb (H, W, 3) uint8 and depth (H, W) or (H, W, 1) metres
+    -> (rgb, depth (H, W) float32)."""
     rgb = np.asarray(rgb)
     if rgb.ndim != 3 or rgb.shape[-1] != 3 or rgb.dtype != np.uint8:
         raise ValueError(
-            f"rgb must be (H, W, 3) uint8 (LeRobot camera frames are HWC uint8 RGB), got {rgb.shape} {rgb.dtype}."
+            "rgb must be (H, W, 3) uint8 (LeRobot camera frames are HWC uint8 RGB), "
+            f"got {rgb.shape} {rgb.dtype}."
         )
     depth = np.asarray(depth_m)
     if not np.issubdtype(depth.dtype, np.floating):
@@ -90,16 +92,16 @@ class Segmenter(abc.ABC):
         pixels = int(mask.sum())
         if pixels == 0:
             raise ObjectLostError(
-                f"{self.name} segmenter: the mask for prompt {prompt!r} is empty ({found}). Check that the object "
-                "is in view and has valid depth, or rephrase the prompt.",
+                f"{self.name} segmenter: the mask for prompt {prompt!r} is empty ({found}). Check that the "
+                "object is in view and has valid depth, or rephrase the prompt.",
                 backend=self.name,
                 prompt=prompt,
             )
         if pixels < self.config.min_mask_pixels:
             raise ObjectLostError(
                 f"{self.name} segmenter: the mask for prompt {prompt!r} has {pixels} pixels, fewer than "
-                f"min_mask_pixels={self.config.min_mask_pixels} ({found}). The object is (nearly) out of view or "
-                "occluded; move the camera or object, or lower min_mask_pixels for small objects.",
+                f"min_mask_pixels={self.config.min_mask_pixels} ({found}). The object is (nearly) out of "
+                "view or occluded; move the camera or object, or lower min_mask_pixels for small objects.",
                 backend=self.name,
                 prompt=prompt,
             )
@@ -114,9 +116,10 @@ class Segmenter(abc.ABC):
                 or cols[-1] >= w - 1 - margin
             ):
                 raise ObjectLostError(
-                    f"{self.name} segmenter: the mask for prompt {prompt!r} reaches the image border (rows "
-                    f"{rows[0]}..{rows[-1]}, columns {cols[0]}..{cols[-1]} of {h}x{w}, border_margin_px={margin}; "
-                    f"{found}): the object is cut by the image edge. Keep it in view, or set border_margin_px=None.",
+                    f"{self.name} segmenter: the mask for prompt {prompt!r} reaches the image border "
+                    f"(rows {rows[0]}..{rows[-1]}, columns {cols[0]}..{cols[-1]} of {h}x{w}, "
+                    f"border_margin_px={margin}; {found}): the object is cut by the image edge. Keep it "
+                    "in view, or set border_margin_px=None.",
                     backend=self.name,
                     prompt=prompt,
                 )
@@ -197,8 +200,8 @@ class TabletopSegmenter(Segmenter):
         camera = camera if camera is not None else self.camera
         if camera is None:
             raise ValueError(
-                "The tabletop segmenter needs the camera geometry: pass camera=PinholeCamera(K, cam_to_world) "
-                "to TabletopSegmenter(...) or to segment(...)."
+                "The tabletop segmenter needs the camera geometry: "
+                "pass camera=PinholeCamera(K, cam_to_world) to TabletopSegmenter(...) or to segment(...)."
             )
         h, w = depth.shape
         xyz, valid = camera.back_project(depth)
@@ -223,14 +226,15 @@ class TabletopSegmenter(Segmenter):
         candidates = np.flatnonzero(above)
         if candidates.size == 0:
             raise ObjectLostError(
-                f"tabletop segmenter: prompt {prompt!r}: no point lies {cfg.min_height_m} m or more above the "
-                f"table plane {np.round(plane, 4).tolist()}"
+                f"tabletop segmenter: prompt {prompt!r}: no point lies {cfg.min_height_m} m or more above "
+                f"the table plane {np.round(plane, 4).tolist()}"
                 + (
                     f" inside the workspace box {cfg.workspace_min}..{cfg.workspace_max}"
                     if cfg.workspace_min
                     else ""
                 )
-                + ". The object left the view or the workspace box; check the camera and the workspace bounds.",
+                + ". The object left the view or the workspace box; "
+                "check the camera and the workspace bounds.",
                 backend=self.name,
                 prompt=prompt,
             )
@@ -285,9 +289,9 @@ class TabletopSegmenter(Segmenter):
                         else ""
                     )
                     + f" (best plane holds {fraction:.1%} of {points.shape[0]} depth points, "
-                    f"min_table_inlier_fraction={cfg.min_table_inlier_fraction}). Check that the table is in view "
-                    "and cam_to_world maps into a frame whose z is up (or set table_normal=None), or give "
-                    "table_plane explicitly.",
+                    f"min_table_inlier_fraction={cfg.min_table_inlier_fraction}). Check that the table is "
+                    "in view and cam_to_world maps into a frame whose z is up (or set table_normal=None), "
+                    "or give table_plane explicitly.",
                     backend=self.name,
                     prompt=prompt,
                 )
@@ -302,8 +306,8 @@ class TabletopSegmenter(Segmenter):
         if not clusters:
             raise ObjectLostError(
                 f"tabletop segmenter: prompt {prompt!r}: points above the table form no cluster of at least "
-                f"min_cluster_pixels={cfg.min_cluster_pixels} pixels ({int(pixels.sum())} pixels in {pixels.size} "
-                "specks). The object is out of view or too small at this distance.",
+                f"min_cluster_pixels={cfg.min_cluster_pixels} pixels ({int(pixels.sum())} pixels in "
+                f"{pixels.size} specks). The object is out of view or too small at this distance.",
                 backend=self.name,
                 prompt=prompt,
             )
@@ -315,10 +319,10 @@ class TabletopSegmenter(Segmenter):
             if not order:
                 found = "; ".join(f"#{i}: {c.describe()}" for i, c in enumerate(clusters[:8]))
                 raise ObjectLostError(
-                    f"tabletop segmenter: prompt {prompt!r}: none of the {len(clusters)} objects above the table is "
-                    f"{query.color} (needs >= {cfg.min_color_fraction:.0%} {query.color} pixels; found {found}). "
-                    "Check the lighting / white balance, lower min_color_fraction, or select by 'largest' / "
-                    "'nearest x y z'.",
+                    f"tabletop segmenter: prompt {prompt!r}: none of the {len(clusters)} objects above the "
+                    f"table is {query.color} (needs >= {cfg.min_color_fraction:.0%} {query.color} pixels; "
+                    f"found {found}). Check the lighting / white balance, lower min_color_fraction, or "
+                    "select by 'largest' / 'nearest x y z'.",
                     backend=self.name,
                     prompt=prompt,
                 )
@@ -395,8 +399,8 @@ class GroundingDinoSamSegmenter(Segmenter):
         if not (path / "config.json").is_file():
             via = field if getattr(self.config, field) is not None else f"model_dir/{path.name}"
             raise FileNotFoundError(
-                f"grounding_dino_sam segmenter: no model in {path} (config.json missing; set by `{via}`). It must "
-                f"be a directory written by save_pretrained holding {what}; nothing is downloaded."
+                f"grounding_dino_sam segmenter: no model in {path} (config.json missing; set by `{via}`). It "
+                f"must be a directory written by save_pretrained holding {what}; nothing is downloaded."
             )
         return path
 
@@ -442,8 +446,8 @@ class GroundingDinoSamSegmenter(Segmenter):
             )
             raise ObjectLostError(
                 f"grounding_dino_sam segmenter: no detection for prompt {detector_text(prompt)!r} above "
-                f"box_threshold={self.config.box_threshold}: {best}. Try a shorter noun phrase ('red cube'), check "
-                "that the object is in view, or lower box_threshold.",
+                f"box_threshold={self.config.box_threshold}: {best}. Try a shorter noun phrase ('red cube'), "
+                "check that the object is in view, or lower box_threshold.",
                 backend=self.name,
                 prompt=prompt,
             )

@@ -96,9 +96,9 @@ class PoseTracker(abc.ABC):
     def _check_size(self, pts: np.ndarray, frame: int) -> None:
         if pts.shape[0] < self.config.min_points:
             raise TrackingLostError(
-                f"{self.name} tracker lost the object at frame {frame}: its cloud has {pts.shape[0]} points, fewer "
-                f"than min_points={self.config.min_points} (out of view, occluded, or an empty mask). Re-detect it "
-                "and call reset() + init(), or lower min_points.",
+                f"{self.name} tracker lost the object at frame {frame}: its cloud has {pts.shape[0]} points, "
+                f"fewer than min_points={self.config.min_points} (out of view, occluded, or an empty mask). "
+                "Re-detect it and call reset() + init(), or lower min_points.",
                 backend=self.name,
                 frame=frame,
                 num_points=int(pts.shape[0]),
@@ -159,8 +159,8 @@ class IcpPoseTracker(PoseTracker):
             if len(model.points) < MIN_DOWNSAMPLED_POINTS:
                 raise TrackingLostError(
                     f"icp tracker: the first cloud downsamples to {len(model.points)} points at voxel "
-                    f"{cfg.voxel_size_m * scale:.4f} m: too few to track. Lower voxel_size_m / coarse_scale or get "
-                    "closer to the object.",
+                    f"{cfg.voxel_size_m * scale:.4f} m: too few to track. Lower voxel_size_m / "
+                    "coarse_scale or get closer to the object.",
                     backend=self.name,
                     frame=0,
                     num_points=int(pts.shape[0]),
@@ -207,8 +207,8 @@ class IcpPoseTracker(PoseTracker):
             if scale == 1.0 and len(frame_cloud.points) < MIN_DOWNSAMPLED_POINTS:
                 raise TrackingLostError(
                     f"icp tracker lost the object at frame {frame}: its {pts.shape[0]} points downsample to "
-                    f"{len(frame_cloud.points)} at voxel {cfg.voxel_size_m} m, too few to register (a speck, not "
-                    "the object). Re-detect it and call reset() + init().",
+                    f"{len(frame_cloud.points)} at voxel {cfg.voxel_size_m} m, too few to register (a speck, "
+                    "not the object). Re-detect it and call reset() + init().",
                     backend=self.name,
                     frame=frame,
                     num_points=int(pts.shape[0]),
@@ -230,16 +230,16 @@ class IcpPoseTracker(PoseTracker):
         )
         if lost:
             raise TrackingLostError(
-                f"icp tracker lost the object at frame {frame}: fitness {fitness:.3f} (min_fitness={cfg.min_fitness}), "
-                f"inlier RMSE {rmse * 1000:.2f} mm"
+                f"icp tracker lost the object at frame {frame}: fitness {fitness:.3f} "
+                f"(min_fitness={cfg.min_fitness}), inlier RMSE {rmse * 1000:.2f} mm"
                 + (
                     f" (max {cfg.max_inlier_rmse_m * 1000:.2f} mm)"
                     if cfg.max_inlier_rmse_m is not None
                     else ""
                 )
-                + f", {pts.shape[0]} points. The cloud no longer matches the first frame's object (wrong segment, "
-                "large occlusion, fast motion or a new side in view): re-detect and call reset() + init(), or raise "
-                "max_correspondence_m / coarse_scale for faster motion.",
+                + f", {pts.shape[0]} points. The cloud no longer matches the first frame's object (wrong "
+                "segment, large occlusion, fast motion or a new side in view): re-detect and call reset() + "
+                "init(), or raise max_correspondence_m / coarse_scale for faster motion.",
                 backend=self.name,
                 frame=frame,
                 num_points=int(pts.shape[0]),
@@ -255,11 +255,11 @@ class IcpPoseTracker(PoseTracker):
 
 FOUNDATIONPOSE_HELP = (
     "The foundationpose tracker is an optional external backend that cannot be pip-installed: FoundationPose "
-    "(github.com/NVlabs/FoundationPose) is not on PyPI, runs only on CUDA GPUs (nvdiffrast and CUDA extensions "
-    "compiled from source) and is released under the NVIDIA Source Code License (non-commercial research use "
-    "only). To plug it in: clone it, build its extensions and download its weights as its README says, then "
-    "set `repo_dir` to the checkout (it must contain estimater.py and weights/) or put it on PYTHONPATH. "
-    "Without a GPU use the tracker type 'icp'."
+    "(github.com/NVlabs/FoundationPose) is not on PyPI, runs only on CUDA GPUs (nvdiffrast and CUDA "
+    "extensions compiled from source) and is released under the NVIDIA Source Code License (non-commercial "
+    "research use only). To plug it in: clone it, build its extensions and download its weights as its "
+    "README says, then set `repo_dir` to the checkout (it must contain estimater.py and weights/) or put "
+    "it on PYTHONPATH. Without a GPU use the tracker type 'icp'."
 )
 
 

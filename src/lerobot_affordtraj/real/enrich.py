@@ -11,17 +11,17 @@ Output (`<out>`): per frame `observation.pointcloud` (N, 6), `observation.state`
 `observation.initial_object_pose`,
 `observation.target_pose`, `observation.object_center`, `observation.contact_point`, the future-pose and
 affordance-trajectory labels, `action` (unchanged); fps as recorded; stats for every float feature.
-`<out>_memory`: the first frame of each episode with the camera image, depth (LeRobot's convention, mm), the object mask (as
-segmentation id 1), intrinsics and extrinsics, the contact label and the pose: the input of
-`affordtraj-build-memory --target_segmentation_ids='[1]'`. `<out>/meta/affordtraj_enrich.json`: the
-perception settings and camera calibration (what `--policy.rgbd_perception_path` reads, so that the
-rollout preprocessor repeats exactly this processing), and the per-episode report.
+`<out>_memory`: the first frame of each episode with the camera image, depth (LeRobot's convention, mm), the
+object mask (as segmentation id 1), intrinsics and extrinsics, the contact label and the pose: the input of
+`affordtraj-build-memory --target_segmentation_ids='[1]'`. `<out>/meta/affordtraj_enrich.json`: the perception
+settings and camera calibration (what `--policy.rgbd_perception_path` reads, so that the rollout preprocessor
+repeats exactly this processing), and the per-episode report.
 
-Labels: the object's pose comes from `perception.rgbd_perception` (segment by prompt, track by ICP); the target
-frame is the object's first-frame pose, or the pose of a second tracked object (`target_prompt`); the
+Labels: the object's pose comes from `perception.rgbd_perception` (segment by prompt, track by ICP); the
+target frame is the object's first-frame pose, or the pose of a second tracked object (`target_prompt`); the
 contact label is the TCP position at the first step the gripper is commanded closed (`gripper.pos` action
-above `grasp_threshold`), carried with the object (`affordance.labels`). Episodes where the object is
-lost or the gripper never closes are skipped and reported by index.
+above `grasp_threshold`), carried with the object (`affordance.labels`). Episodes where the object is lost or
+the gripper never closes are skipped and reported by index.
 """
 
 import json
@@ -104,14 +104,15 @@ def enrich_dataset(
     for key in (keys.image, depth_key, OBS_STATE, ACTION):
         if key not in src.meta.features:
             raise ValueError(
-                f"{repo_id}: the recorded dataset has no {key!r} (features: {sorted(src.meta.features)}). Record "
-                f"with an RGB-D camera named {settings.camera!r} (our `affordtraj_realsense` camera type gives "
-                f"`{settings.camera}` and `{settings.camera}_depth`), or pass --camera=<its name>."
+                f"{repo_id}: the recorded dataset has no {key!r} (features: {sorted(src.meta.features)}). "
+                f"Record with an RGB-D camera named {settings.camera!r} (our `affordtraj_realsense` camera "
+                f"type gives `{settings.camera}` and `{settings.camera}_depth`), or pass --camera=<its name>."
             )
     records = camera_records or read_camera_records(root)
     if settings.camera not in records.get("cameras", {}):
         raise ValueError(
-            f"the camera records of {root} have no camera {settings.camera!r} (have {sorted(records.get('cameras', {}))})."
+            f"the camera records of {root} have no camera {settings.camera!r} "
+            f"(have {sorted(records.get('cameras', {}))})."
         )
     settings.camera_record = records["cameras"][settings.camera]
     state_names = list(src.meta.features[OBS_STATE]["names"])

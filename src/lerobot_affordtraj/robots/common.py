@@ -40,8 +40,8 @@ def make_follower_cameras(robot: str, camera_configs: dict) -> dict:
             hasattr(camera, "read_rgbd") or hasattr(camera, "read_latest_depth")
         ):
             raise ValueError(
-                f"{robot}: camera {name!r} has `use_depth=true` but its class {type(camera).__name__} reads no "
-                "depth (no `read_rgbd` / `read_latest_depth`); use a depth camera type or turn depth off."
+                f"{robot}: camera {name!r} has `use_depth=true` but its class {type(camera).__name__} reads "
+                "no depth (no `read_rgbd` / `read_latest_depth`); use a depth camera type or turn depth off."
             )
     return cameras
 

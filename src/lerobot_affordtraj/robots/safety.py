@@ -77,12 +77,13 @@ class SafeJointCommand:
             vec = np.asarray([float(np.asarray(v).reshape(())) for v in values], dtype=np.float64)
         except (TypeError, ValueError) as err:
             raise ActionRejectedError(
-                f"{self.robot}: every action entry must be one number; got {action!r} ({err}). Nothing was sent."
+                f"{self.robot}: every action entry must be one number; "
+                f"got {action!r} ({err}). Nothing was sent."
             ) from err
         if vec.shape != (len(self.names),):
             raise ActionRejectedError(
-                f"{self.robot}: action has {vec.size} values, expected {len(self.names)} ({list(self.names)}). "
-                "Nothing was sent."
+                f"{self.robot}: action has {vec.size} values, expected {len(self.names)} "
+                f"({list(self.names)}). Nothing was sent."
             )
         bad = [n for n, v in zip(self.names, vec, strict=True) if not np.isfinite(v)]
         if bad:

@@ -152,7 +152,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
             )
 
     def _reset_stream_state(self) -> None:
-        """Forget the open streams (at disconnect); what the device reported is kept, see `_reset_device_info`."""
+        """Forget the open streams (at disconnect); what the device reported is kept, see
+        `_reset_device_info`."""
         self._align = None
         self._playback_device = None
         self._current: tuple[np.ndarray, np.ndarray] | None = None
@@ -196,7 +197,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
             return
         if not self.playback_path.is_file():
             raise FileNotFoundError(
-                f"{self}: `playback_path` {self.playback_path} does not exist: give the path of a .bag recording."
+                f"{self}: `playback_path` {self.playback_path} does not exist: "
+                "give the path of a .bag recording."
             )
         self._open_pipeline()
         try:
@@ -273,14 +275,15 @@ class RealSenseRGBDCamera(RealSenseCamera):
         wanted = f"colour {color} rgb8, depth {depth} z16, {f'{cfg.fps} fps' if cfg.fps else 'any fps'}"
         if self.playback_path is not None:
             return ValueError(
-                f"{self}: cannot play {self.playback_path} with {wanted}: {error}. The file must be a complete "
-                "librealsense .bag recording (written by pyrealsense2 <= 2.56 and closed properly) with a colour "
-                "and a depth stream; leave fps/width/height unset to take the recording's modes."
+                f"{self}: cannot play {self.playback_path} with {wanted}: {error}. The file must "
+                "be a complete librealsense .bag recording (written by pyrealsense2 <= 2.56 and "
+                "closed properly) with a colour and a depth stream; leave fps/width/height unset "
+                "to take the recording's modes."
             )
         return ConnectionError(
             f"Failed to open {self} with {wanted}: {error}. Check the serial number (`lerobot-find-cameras "
-            "realsense`), that no other process uses the camera, a USB 3 port, and that the device supports the "
-            "requested modes. (An L515 cannot be opened by any pyrealsense2 for Python 3.12.)"
+            "realsense`), that no other process uses the camera, a USB 3 port, and that the device supports "
+            "the requested modes. (An L515 cannot be opened by any pyrealsense2 for Python 3.12.)"
         )
 
     def _check_resolved(self, profile: Any) -> None:
@@ -298,13 +301,14 @@ class RealSenseRGBDCamera(RealSenseCamera):
         wanted = self.config.serial_number_or_name
         if self.playback_path is not None and wanted and wanted not in (serial, self._info["name"]):
             raise ValueError(
-                f"{self}: the recording {self.playback_path} is of camera {self._info['name']} ({serial}), not "
-                f"'{wanted}': fix `serial_number_or_name` or leave it empty for playback."
+                f"{self}: the recording {self.playback_path} is of camera {self._info['name']} ({serial}), "
+                f"not '{wanted}': fix `serial_number_or_name` or leave it empty for playback."
             )
         if self.calibration is not None and self.calibration.serial_number not in (None, serial):
             raise ValueError(
-                f"{self}: calibration file {self.calibration.path} is for camera {self.calibration.serial_number}, "
-                f"but this camera is {serial}: point `calibration_path` at this camera's calibration (or recalibrate)."
+                f"{self}: calibration file {self.calibration.path} is for camera "
+                f"{self.calibration.serial_number}, but this camera is {serial}: point `calibration_path` "
+                "at this camera's calibration (or recalibrate)."
             )
         color, depth = self._video_streams(profile)
         if not self.config.align_depth_to_color and (depth.width(), depth.height()) != (
@@ -312,8 +316,9 @@ class RealSenseRGBDCamera(RealSenseCamera):
             color.height(),
         ):
             raise ValueError(
-                f"{self}: with `align_depth_to_color=False` depth ({depth.width()}x{depth.height()}) must have "
-                f"the colour resolution ({color.width()}x{color.height()}): enable alignment or pick equal modes."
+                f"{self}: with `align_depth_to_color=False` depth ({depth.width()}x{depth.height()}) "
+                f"must have the colour resolution ({color.width()}x{color.height()}): enable "
+                "alignment or pick equal modes."
             )
 
     def _video_streams(self, profile: Any) -> tuple[Any, Any]:
@@ -325,7 +330,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
         return color, depth
 
     def _configure_capture_settings(self) -> None:
-        """Read the stream modes, intrinsics and depth scale of the started pipeline (checked by `_check_resolved`)."""
+        """Read the stream modes, intrinsics and depth scale of the started pipeline (checked by
+        `_check_resolved`)."""
         if self.rs_profile is None:
             raise RuntimeError(f"{self}: rs_profile must be initialized before use.")
         device = self.rs_profile.get_device()
@@ -383,8 +389,9 @@ class RealSenseRGBDCamera(RealSenseCamera):
                 "(playback does not repeat)."
             )
         return (
-            f"{msg}: the camera stopped streaming. Check the USB cable and port (USB 3), that no other process "
-            "uses the camera, and that the bandwidth of the requested modes is available; then reconnect."
+            f"{msg}: the camera stopped streaming. Check the USB cable and port (USB 3), "
+            "that no other process uses the camera, and that the bandwidth of the "
+            "requested modes is available; then reconnect."
         )
 
     def _step(self, timeout_ms: float) -> tuple[np.ndarray, np.ndarray]:
@@ -397,7 +404,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
         return out
 
     def _take(self, streams: tuple[str, ...], timeout_ms: float) -> tuple[np.ndarray, np.ndarray]:
-        """Frame-stepped playback: the current frameset, or the next one if one of `streams` was handed out."""
+        """Frame-stepped playback: the current frameset, or the next one if
+        one of `streams` was handed out."""
         with self._step_lock:
             if self._current is None or self._handed.intersection(streams):
                 self._current = self._step(timeout_ms)
@@ -509,7 +517,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
 
     @check_if_not_connected
     def read_latest_depth(self, max_age_ms: int = 500) -> np.ndarray:
-        """LeRobot's `read_latest_depth` (aligned mm depth); frame-stepped playback: see the module docstring."""
+        """LeRobot's `read_latest_depth` (aligned mm depth); frame-stepped
+        playback: see the module docstring."""
         if self._frame_stepped:
             return self._take((_DEPTH,), self.config.read_timeout_ms)[1]
         return super().read_latest_depth(max_age_ms)
@@ -540,7 +549,8 @@ class RealSenseRGBDCamera(RealSenseCamera):
 
     @property
     def extrinsics(self) -> np.ndarray:
-        """(4, 4) float64 camera (colour optical frame) -> robot base, from `calibration_path`; identity without one."""
+        """(4, 4) float64 camera (colour optical frame) -> robot base, from
+        `calibration_path`; identity without one."""
         return np.eye(4) if self.calibration is None else self.calibration.camera_to_base.copy()
 
     @property

@@ -132,8 +132,9 @@ class RealSenseRGBDCameraConfig(CameraConfig):
                 )
         elif not self.serial_number_or_name:
             raise ValueError(
-                "Set `serial_number_or_name` (the camera's serial number or unique name; `lerobot-find-cameras "
-                "realsense` lists them) or `playback_path` (a .bag recording to play instead)."
+                "Set `serial_number_or_name` (the camera's serial number or unique "
+                "name; `lerobot-find-cameras realsense` lists them) or `playback_path` "
+                "(a .bag recording to play instead)."
             )
         if self.calibration_path is not None:
             self.calibration_path = Path(self.calibration_path)
@@ -151,7 +152,8 @@ class RealSenseRGBDCameraConfig(CameraConfig):
                 raise ValueError(f"`{name}` must be a positive integer, got {value}.")
         if (self.depth_width is None) != (self.depth_height is None):
             raise ValueError(
-                f"`depth_width` and `depth_height` must be set together, got {self.depth_width}x{self.depth_height}."
+                "`depth_width` and `depth_height` must be set together, got "
+                f"{self.depth_width}x{self.depth_height}."
             )
         if (
             not self.align_depth_to_color
@@ -159,8 +161,9 @@ class RealSenseRGBDCameraConfig(CameraConfig):
             and ((self.depth_width, self.depth_height) != (self.width, self.height))
         ):
             raise ValueError(
-                f"With `align_depth_to_color=False` depth must have the colour resolution {self.width}x"
-                f"{self.height}, got depth {self.depth_width}x{self.depth_height}: align, or drop depth_width/height."
+                "With `align_depth_to_color=False` depth must have the colour resolution "
+                f"{self.width}x{self.height}, got depth {self.depth_width}x{self.depth_height}: "
+                "align, or drop depth_width/height."
             )
         if self.warmup_s < 0:
             raise ValueError(f"`warmup_s` must be >= 0 seconds, got {self.warmup_s}.")

@@ -4,18 +4,18 @@ Control cycle (`send_action`): wait until one servo period has passed since the 
 arm's state, validate/clamp/rate-limit the action (`SafeJointCommand`), shorten it if its TCP would leave the
 workspace box, send servoJ for one period, feed the watchdog, and command the gripper only when its target
 changed. The returned dict is what was really sent. With `freedrive` (hand-guided recording) the cycle never
-commands the arm: it checks that the action's joints are the measured ones, keeps the arm in freedrive and moves
-the gripper.
+commands the arm: it checks that the action's joints are the measured ones, keeps
+the arm in freedrive and moves the gripper.
 
-Faults stop the arm (`servoStop`) and raise, and the robot then refuses further use until it is disconnected and
-connected again: a lost or stalled connection (`ConnectionError`), a protective or emergency stop
+Faults stop the arm (`servoStop`) and raise, and the robot then refuses further use until it is disconnected
+and connected again: a lost or stalled connection (`ConnectionError`), a protective or emergency stop
 (`SafetyStopError`), a cycle slower than `cycle_deadline_s` (`ControlDeadlineError`), a gripper that stops
 answering (`TimeoutError` / `ConnectionError`).
 
 Between commands (e.g. while `lerobot-record` saves an episode) a keepalive thread feeds the controller's
-watchdog and, after `command_timeout_s` without a command, ends servoing; the arm then rests where it is. If this
-process dies or the network drops, the watchdog stops the arm on the controller side. Nothing moves during
-`connect` (an inactive gripper's activation stroke aside, see `gripper_activate_on_connect`).
+watchdog and, after `command_timeout_s` without a command, ends servoing; the arm then rests where it is. If
+this process dies or the network drops, the watchdog stops the arm on the controller side. Nothing moves
+during `connect` (an inactive gripper's activation stroke aside, see `gripper_activate_on_connect`).
 """
 
 import logging
@@ -223,7 +223,8 @@ class AffordTrajUR7e(Robot):
 
     # ------------------------------------------------------------------ action
     def send_action(self, action: dict) -> dict:
-        """Validate, clamp and rate-limit `action`, keep the TCP in the workspace, send it; returns what was sent.
+        """Validate, clamp and rate-limit `action`, keep the TCP in the workspace, send it;
+        returns what was sent.
 
         Raises:
             ActionRejectedError: wrong keys, wrong length or NaN (nothing is sent).
@@ -260,7 +261,8 @@ class AffordTrajUR7e(Robot):
         return sent
 
     def _command_gripper(self, target: float) -> float:
-        """Move the gripper to `target` (0 open ... 1 closed) when its Robotiq position changed; returns it."""
+        """Move the gripper to `target` (0 open ... 1 closed) when its Robotiq position changed;
+        returns it."""
         raw = self.gripper.to_raw(target)
         if raw != self._gripper_raw_sent:
             self._gripper_call(self.gripper.move, target)
@@ -323,7 +325,8 @@ class AffordTrajUR7e(Robot):
         if state.emergency_stopped or state.protective_stopped:
             kind = "emergency stop" if state.emergency_stopped else "protective stop"
             error = SafetyStopError(
-                f"{self}: the UR controller is in {kind} ({during}). Clear it on the teach pendant, then reconnect."
+                f"{self}: the UR controller is in {kind} ({during}). "
+                "Clear it on the teach pendant, then reconnect."
             )
             if during == "connect":
                 raise error
@@ -352,10 +355,11 @@ class AffordTrajUR7e(Robot):
         gap = float(np.linalg.norm(fk - state.tcp_pose[:3]))
         if gap > self.config.tcp_check_tolerance:
             raise ValueError(
-                f"{self}: the UR7e kinematics with tcp_offset={self.config.tcp_offset} put the TCP at {fk.round(4)} "
-                f"but the controller reports {state.tcp_pose[:3].round(4)} ({gap * 1000:.1f} mm apart, "
-                f"tcp_check_tolerance={self.config.tcp_check_tolerance} m). Set `tcp_offset` to the teach pendant's "
-                "active TCP (the workspace box is checked with it), or check that this is a UR5e/UR7e."
+                f"{self}: the UR7e kinematics with tcp_offset={self.config.tcp_offset} put the TCP at "
+                f"{fk.round(4)} but the controller reports {state.tcp_pose[:3].round(4)} "
+                f"({gap * 1000:.1f} mm apart, tcp_check_tolerance={self.config.tcp_check_tolerance} m). "
+                "Set `tcp_offset` to the teach pendant's active TCP (the workspace box is checked with it), "
+                "or check that this is a UR5e/UR7e."
             )
 
     def _warn_clamped(self, wanted: np.ndarray, sent: np.ndarray) -> None:

@@ -73,9 +73,9 @@ class AffordTrajUR7eConfig(RobotConfig):
             teach mode, entered at the first `send_action` and again after every pause) while
             `lerobot-record` records; `send_action` then never commands the arm, only the gripper, and
             returns the measured joints. The action's joints must be the measured ones (within
-            `freedrive_tolerance`), which is what the `affordtraj_ur7e_freedrive` teleoperator sends. Freedrive
-            ends at disconnect, on every fault, and after `command_timeout_s` without a command (the arm then
-            holds where it is). Never for rollouts.
+            `freedrive_tolerance`), which is what the `affordtraj_ur7e_freedrive` teleoperator sends.
+            Freedrive ends at disconnect, on every fault, and after `command_timeout_s` without a command (the
+            arm then holds where it is). Never for rollouts.
         freedrive_tolerance: Largest difference [rad] between an action's joints and the measured joints in
             freedrive (a larger one means the teleoperator is not reading this arm).
         external_control_urcap: Run ur_rtde's control script through the ExternalControl URCap (needed on

@@ -2,8 +2,8 @@
 
 `URDriver` is everything the follower needs from the arm: connect, read the state, stream servoJ targets at a
 fixed period, stop, keep the controller's watchdog fed, disconnect. `RtdeURDriver` implements it with ur_rtde:
-`RTDEReceiveInterface` for the state and `RTDEControlInterface` for commands. ur_rtde is imported only when the
-driver connects.
+`RTDEReceiveInterface` for the state and `RTDEControlInterface` for commands. ur_rtde is imported only when
+the driver connects.
 
 Failure contract (the follower relies on it): a lost connection, a state that stops updating or a command the
 controller refuses raises `ConnectionError` naming what happened; nothing here retries silently.
@@ -131,7 +131,8 @@ class RtdeURDriver(URDriver):
         connect_timeout_s: Timeout [s] of the reachability check before ur_rtde connects (ur_rtde's own
             connect has no timeout).
         use_external_control_urcap: Use the ExternalControl URCap instead of uploading the control script.
-        receive_factory: ``(host, frequency, variables) -> RTDEReceiveInterface``; the default builds ur_rtde's.
+        receive_factory: ``(host, frequency, variables) -> RTDEReceiveInterface``; the default builds
+            ur_rtde's.
         control_factory: ``(host, frequency, use_external_control_urcap) -> RTDEControlInterface``.
     """
 
@@ -179,8 +180,8 @@ class RtdeURDriver(URDriver):
                 pass
         except OSError as err:
             raise ConnectionError(
-                f"UR controller {self.host}:{RTDE_PORT} is not reachable within {self.connect_timeout_s} s ({err}). "
-                "Check `robot_ip`, the network cable, and that the robot is powered on."
+                f"UR controller {self.host}:{RTDE_PORT} is not reachable within {self.connect_timeout_s} s "
+                f"({err}). Check `robot_ip`, the network cable, and that the robot is powered on."
             ) from err
 
     def connect(self) -> None:
@@ -203,8 +204,9 @@ class RtdeURDriver(URDriver):
                 if isinstance(err, ImportError):
                     raise
                 raise ConnectionError(
-                    f"RTDE control interface to {self.host} failed: {err}. Put the robot in remote control mode "
-                    "(or set external_control_urcap=True and start the ExternalControl program on the pendant)."
+                    f"RTDE control interface to {self.host} failed: {err}. Put the robot in "
+                    "remote control mode (or set external_control_urcap=True and start the "
+                    "ExternalControl program on the pendant)."
                 ) from err
             self._t_cycle = None
             self._last_timestamp = None
@@ -243,7 +245,8 @@ class RtdeURDriver(URDriver):
             or not (np.all(np.isfinite(q)) and np.all(np.isfinite(tcp)))
         ):
             raise ConnectionError(
-                f"The UR controller {self.host} sent a malformed state (q={q}, tcp={tcp}); is it a 6-joint arm?"
+                f"The UR controller {self.host} sent a malformed state "
+                f"(q={q}, tcp={tcp}); is it a 6-joint arm?"
             )
         now = time.monotonic()
         if timestamp != self._last_timestamp:

@@ -1,4 +1,5 @@
-"""Robotiq 2F / Hand-E gripper over the Robotiq URCap's ASCII socket protocol (TCP 63352 on the UR controller).
+"""Robotiq 2F / Hand-E gripper over the Robotiq URCap's ASCII socket protocol
+(TCP 63352 on the UR controller).
 
 Protocol (one request per line, one reply each):
 
@@ -117,8 +118,8 @@ class RobotiqGripper:
             self._sock = socket.create_connection((self.host, self.port), timeout=self.timeout_s)
         except OSError as err:
             raise ConnectionError(
-                f"{self} is not reachable within {self.timeout_s} s ({err}): is the Robotiq URCap installed and "
-                "the gripper powered (the URCap's socket server must be running)?"
+                f"{self} is not reachable within {self.timeout_s} s ({err}): is the Robotiq URCap installed "
+                "and the gripper powered (the URCap's socket server must be running)?"
             ) from err
         self._sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self._buffer = b""
@@ -126,7 +127,8 @@ class RobotiqGripper:
             if self.get("STA") != 3:
                 if not activate:
                     raise ConnectionError(
-                        f"{self} is not activated; activate it from the pendant or set gripper_activate_on_connect."
+                        f"{self} is not activated; "
+                        "activate it from the pendant or set gripper_activate_on_connect."
                     )
                 self.activate()
             self.set(SPE=self.speed, FOR=self.force)

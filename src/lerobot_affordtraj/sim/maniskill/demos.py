@@ -12,26 +12,26 @@ Observations are `observation.maniskill_frame` — the function the eval env use
 evaluation see identical processed observations.
 
 Per frame: `observation.pointcloud` (N, 6), `observation.state` (spec.state_names), `observation.object_pose`,
-`observation.initial_object_pose` (the first frame's), `observation.target_pose` (7,), `observation.object_center` (3,), `observation.contact_point` (3,),
-`observation.object_pose_trajectory` (H, 7) and `observation.affordance_trajectory` (H, 3) (the next H
-poses / contact points; the last pose repeats past the episode end), `action`. fps = 20 (ManiSkill's
-control frequency).
+`observation.initial_object_pose` (the first frame's), `observation.target_pose` (7,),
+`observation.object_center` (3,), `observation.contact_point` (3,), `observation.object_pose_trajectory`
+(H, 7) and `observation.affordance_trajectory` (H, 3) (the next H poses / contact points; the last pose
+repeats past the episode end), `action`. fps = 20 (ManiSkill's control frequency).
 
-Contact label (per task, the spec's `contact_event`, `contact_step`, `tool_point`): the point of the object's surface
-where the demonstrator first touches it. At the contact step — "grasp" tasks (PickCube, StackCube,
+Contact label (per task, the spec's `contact_event`, `contact_step`, `tool_point`): the point of the object's
+surface where the demonstrator first touches it. At the contact step — "grasp" tasks (PickCube, StackCube,
 PegInsertionSide, PlugCharger): the first step the gripper closes; "push" (PushCube) and "poke" (PokeCube):
-the first step the object has moved 2 mm — the touching point is taken (grasp: the left finger's pad, i.e.
-the TCP moved along the fingers' closing axis by the left finger's opening; push: the TCP; poke: the head
-of the spec's `tool_actor`) and replaced by the nearest point of the object's collision mesh (in the object
-frame, `affordance.labels.nearest_surface_point`). That surface point is carried with the object through
-the whole episode, so every frame's label is the same object-fixed point on the object's surface (a grasp
-label is the face the left pad closes on, not the cube's centre).
+the first step the object has moved 2 mm — the touching point is taken (grasp: the left finger's pad, i.e. the
+TCP moved along the fingers' closing axis by the left finger's opening; push: the TCP; poke: the head of the
+spec's `tool_actor`) and replaced by the nearest point of the object's collision mesh (in the object frame,
+`affordance.labels.nearest_surface_point`). That surface point is carried with the object through the whole
+episode, so every frame's label is the same object-fixed point on the object's surface (a grasp label is the
+face the left pad closes on, not the cube's centre).
 
 Next to the dataset, `<root>_memory` holds one frame per demo (the first) with the RGB-D camera
-(`observation.images.<cam>`, its depth as LeRobot stores depth — `observation.images.<cam>_depth`, uint16 mm —,
-`<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`),
-the contact label and the pose: the input of `affordtraj-build-memory`. `meta/affordtraj_demos.json`
-records the task spec, demo seeds (evaluation must use disjoint ones), camera parameters and the report.
+(`observation.images.<cam>`, its depth as LeRobot stores depth — `observation.images.<cam>_depth`, uint16
+mm —, `<cam>_segmentation`, `<cam>_intrinsics`, `<cam>_cam_to_world`), the contact label and the pose: the
+input of `affordtraj-build-memory`. `meta/affordtraj_demos.json` records the task spec, demo seeds (evaluation
+must use disjoint ones), camera parameters and the report.
 """
 
 import json
@@ -195,7 +195,8 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
 def demo_candidates(
     task: str, num_demos: int, seed: int, max_attempts: int, root: Path, report: "DemoReport"
 ):
-    """The demonstrator of `task`: `(env step cap, iterator of (seed, solution, step budget))` (module docstring)."""
+    """The demonstrator of `task`: `(env step cap, iterator of (seed, solution,
+    step budget))` (module docstring)."""
     from .solutions.planned import ReplaySolution, plan_and_convert
 
     spec = get_task_spec(task)
@@ -233,8 +234,8 @@ def generate_demos(
 
     Scripted tasks: seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`,
     default 2 x num_demos). Planned tasks: enough successful plans (seeds from 0) to expect `num_demos`
-    after conversion and replay (the spec's `planner_yield`), at most `max_attempts`; each is recorded in turn.
-    Failed seeds are reported, never silently replaced.
+    after conversion and replay (the spec's `planner_yield`), at most `max_attempts`; each is recorded in
+    turn. Failed seeds are reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -134,8 +134,9 @@ class ManiSkillEnv(gym.Env):
     Observations: see `observation.maniskill_frame`. Actions: (A,) float32 within ManiSkill's action
     space for the control mode (`tasks.ACTION_NAMES`): A = 4 for pd_ee_delta_pos ([dx dy dz gripper]) and
     7 for pd_ee_delta_pose ([dx dy dz drx dry drz gripper]), both in [-1, 1] with the gripper -1 closing,
-    +1 opening; 8 for pd_joint_pos (7 absolute joint targets in rad within the joint limits, gripper). `render()` returns the render camera's RGB image of the last
-    observation (no extra rendering). Episodes terminate at the first success.
+    +1 opening; 8 for pd_joint_pos (7 absolute joint targets in rad within the joint limits, gripper).
+    `render()` returns the render camera's RGB image of the last observation (no extra rendering). Episodes
+    terminate at the first success.
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array"], "render_fps": CONTROL_FREQ}
@@ -225,8 +226,8 @@ class ManiSkillEnv(gym.Env):
             tcp = self.maniskill_env.agent.tcp.pose.p.reshape(-1).tolist()
             logger.log(
                 sparse_warning_level(self._empty_cloud_frames),
-                "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this episode, "
-                "warned at the 1st, 10th, 100th ...; TCP at [%s]).",
+                "ManiSkillEnv(%s) step %d: %s Reusing the previous frame's cloud (%d such frames this "
+                "episode, warned at the 1st, 10th, 100th ...; TCP at [%s]).",
                 self.task,
                 self._elapsed,
                 err,

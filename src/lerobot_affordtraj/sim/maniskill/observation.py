@@ -46,7 +46,8 @@ def to_numpy(x: Any, ndim: int, name: str) -> np.ndarray:
 
 
 def canonical_quat(q: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
-    """Sign-canonical unit quaternion (..., 4): qw >= 0, or dot(q, reference) >= 0 when a reference is given."""
+    """Sign-canonical unit quaternion (..., 4): qw >= 0, or dot(q, reference)
+    >= 0 when a reference is given."""
     q = np.asarray(q, dtype=np.float32)
     q = q / np.linalg.norm(q, axis=-1, keepdims=True)
     key = q[..., :1] if reference is None else (q * reference).sum(-1, keepdims=True)
@@ -96,8 +97,8 @@ def camera_layout(raw_obs: dict, env) -> dict[str, tuple[int, int, int]]:
     rows = to_numpy(raw_obs["pointcloud"]["xyzw"], 2, "pointcloud/xyzw").shape[0]
     if start != rows:
         raise ValueError(
-            f"maniskill_frame: the cameras {list(layout)} have {start} pixels but the cloud has {rows} points; "
-            'the observation must come from obs_mode="pointcloud" of this env.'
+            f"maniskill_frame: the cameras {list(layout)} have {start} pixels but the cloud has {rows} "
+            'points; the observation must come from obs_mode="pointcloud" of this env.'
         )
     return layout
 
@@ -190,11 +191,12 @@ def maniskill_frame(
         perception_camera: Also return this camera's RGB-D images (see `camera_images`).
         cloud: Use this (N, 6) cloud instead of making one (an env reusing its last cloud).
     Returns:
-        `pointcloud` (N, 6) [x y z r g b] (world metres, rgb in [0, 1]); `agent_pos` (S,) (`spec.state_names`);
-        `object_pose` (7,), `target_pose` (7,) [x y z qw qx qy qz], qw >= 0; `object_center` (3,) (the
-        source object's frame origin, its geometric centre for cubes and pegs); `episode_step` (1,). All
-        float32. With `perception_camera=cam`: `pixels` {cam: (H, W, 3) uint8}, `<cam>_depth` (H, W),
-        `<cam>_segmentation` (H, W), `<cam>_intrinsics` (3, 3), `<cam>_cam_to_world` (4, 4).
+        `pointcloud` (N, 6) [x y z r g b] (world metres, rgb in [0, 1]); `agent_pos` (S,)
+        (`spec.state_names`); `object_pose` (7,), `target_pose` (7,) [x y z qw qx qy qz], qw >= 0;
+        `object_center` (3,) (the source object's frame origin, its geometric centre for cubes and pegs);
+        `episode_step` (1,). All float32. With `perception_camera=cam`: `pixels` {cam: (H, W, 3) uint8},
+        `<cam>_depth` (H, W), `<cam>_segmentation` (H, W), `<cam>_intrinsics` (3, 3), `<cam>_cam_to_world`
+        (4, 4).
     Raises:
         EmptyCloudError: no kept pixel, or no point left after the workspace crop.
         ValueError: on a non point-cloud observation, wrong batch sizes, or a single-object task past its

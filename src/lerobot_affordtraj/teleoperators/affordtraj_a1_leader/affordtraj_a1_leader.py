@@ -1,4 +1,5 @@
-"""`AffordTrajA1Leader`: the published Galaxea A1 SO-leader teleoperator with its readings in `affordtraj_a1` units.
+"""`AffordTrajA1Leader`: the published Galaxea A1 SO-leader teleoperator
+with its readings in `affordtraj_a1` units.
 
 `lerobot-record` hands a teleoperator's action to the robot unchanged (its CLI uses identity processors), and
 the published leader speaks degrees and 0…100 under other names, so this wraps it (composition; the leader's
@@ -19,8 +20,8 @@ def _published_leader(config: AffordTrajA1LeaderConfig):
         from lerobot_teleoperator_galaxea_a1_so_leader import GalaxeaA1SOLeader, GalaxeaA1SOLeaderConfig
     except ImportError as err:
         raise ImportError(
-            "affordtraj_a1_leader needs the published leader plugin: pip install 'lerobot_policy_affordtraj[robots]' "
-            f"(or lerobot_teleoperator_galaxea_a1_so_leader) ({err})."
+            "affordtraj_a1_leader needs the published leader plugin: pip install "
+            f"'lerobot_policy_affordtraj[robots]' (or lerobot_teleoperator_galaxea_a1_so_leader) ({err})."
         ) from err
     return GalaxeaA1SOLeader(
         GalaxeaA1SOLeaderConfig(

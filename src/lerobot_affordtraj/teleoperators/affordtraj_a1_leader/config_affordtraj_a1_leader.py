@@ -1,4 +1,5 @@
-"""Config of the `affordtraj_a1_leader` teleoperator (the Galaxea A1 SO-leader arm, mapped to `affordtraj_a1`)."""
+"""Config of the `affordtraj_a1_leader` teleoperator (the Galaxea A1 SO-leader arm, mapped to
+`affordtraj_a1`)."""
 
 import math
 from dataclasses import dataclass, field

@@ -1,4 +1,5 @@
-"""`AffordTrajUR7eFreedrive`: the action of a hand-guided UR7e is its own measured joints plus a typed gripper.
+"""`AffordTrajUR7eFreedrive`: the action of a hand-guided UR7e is its
+own measured joints plus a typed gripper.
 
 `lerobot-record` stores the teleoperator's action (not what the robot returns), so the joints have to come
 from here: a read-only RTDE receive connection to the controller (`driver.RtdeURDriver`'s state reading,

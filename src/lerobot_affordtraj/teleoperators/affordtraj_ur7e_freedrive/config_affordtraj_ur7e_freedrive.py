@@ -36,8 +36,8 @@ class AffordTrajUR7eFreedriveConfig(TeleoperatorConfig):
     def __post_init__(self):
         if not self.robot_ip:
             raise ValueError(
-                "affordtraj_ur7e_freedrive: set --teleop.robot_ip to the UR controller's address (the same as "
-                "--robot.robot_ip)."
+                "affordtraj_ur7e_freedrive: set --teleop.robot_ip to the UR controller's "
+                "address (the same as --robot.robot_ip)."
             )
         for name in ("receive_frequency", "state_timeout_s", "connect_timeout_s"):
             value = getattr(self, name)
@@ -47,5 +47,6 @@ class AffordTrajUR7eFreedriveConfig(TeleoperatorConfig):
                 )
         if self.gripper_start not in (0.0, 1.0):
             raise ValueError(
-                f"affordtraj_ur7e_freedrive: `gripper_start` must be 0 (open) or 1 (closed), got {self.gripper_start}."
+                "affordtraj_ur7e_freedrive: `gripper_start` must be 0 (open) or 1 (closed), "
+                f"got {self.gripper_start}."
             )

@@ -1,17 +1,21 @@
-"""ManiSkill3's own motion-planning demonstrations (StackCube, PegInsertionSide, PlugCharger), made usable here.
+"""ManiSkill3's own motion-planning demonstrations (StackCube,
+PegInsertionSide, PlugCharger), made usable here.
 
 Three stages, each one's losses reported by seed (`PlannedDemos`):
 
-1. **plan** — `python -m mani_skill.examples.motionplanning.panda.run -e <task> -n <count> --only-count-success`
+1. **plan** —
+   `python -m mani_skill.examples.motionplanning.panda.run -e <task> -n <count> --only-count-success`
    (ManiSkill's mplib solutions, seeds 0, 1, ...; pd_joint_pos actions and simulator states, no observations).
-   mplib 0.1.1, which mani-skill 3.0.1 pins, segfaults with numpy 2 (ManiSkill issues #1100, #1359) while lerobot
-   needs numpy >= 2, so the planner runs in a subprocess whose `PYTHONPATH` puts numpy 1.26.4 / scipy 1.14.1
-   first (`planner_overlay`: a `pip install --target` directory made once, in the user cache). Everything
-   else (mani-skill, SAPIEN, torch) is this venv's: those wheels are built against numpy 2 and run with 1.26.
+   mplib 0.1.1, which mani-skill 3.0.1 pins, segfaults with numpy 2 (ManiSkill issues #1100, #1359) while
+   lerobot needs numpy >= 2, so the planner runs in a subprocess whose `PYTHONPATH` puts numpy 1.26.4 / scipy
+   1.14.1 first (`planner_overlay`: a `pip install --target` directory made once, in the user cache).
+   Everything else (mani-skill, SAPIEN, torch) is this venv's: those wheels are built against numpy 2 and run
+   with 1.26.
 2. **convert** — `python -m mani_skill.trajectory.replay_trajectory -c <control mode> -o none --save-traj`
    re-expresses the joint-space demos in the evaluation control mode (pd_ee_delta_pos for StackCube,
    pd_ee_delta_pose for PegInsertionSide). It replays each one and keeps only those that still succeed.
-   PlugCharger is evaluated in the planner's own pd_joint_pos (docs/design/maniskill_tasks.md says why): no conversion.
+   PlugCharger is evaluated in the planner's own pd_joint_pos (docs/design/maniskill_tasks.md says why): no
+   conversion.
 3. **record** — `ReplaySolution` plays one converted action sequence open loop in our `ManiSkillEnv`, from
    the same seed (the initial state is identical: the `panda` and `panda_wristcam` robots differ only in the
    wrist camera; `tests/sim/test_planned_demos.py` checks it), and `demos.generate_demos` records it with

@@ -12,7 +12,8 @@ from .spec import ManiSkillTaskSpec
 
 @dataclass
 class PushCubeSolution(ScriptedSolution):
-    """PushCube-v1 (success: cube xy within 0.1 m of the goal, cube on the table): push with the closed gripper."""
+    """PushCube-v1 (success: cube xy within 0.1 m of the goal, cube on the
+    table): push with the closed gripper."""
 
     push_speed: float = 0.03
 
