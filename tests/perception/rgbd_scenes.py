@@ -12,7 +12,8 @@ TABLE_ID, BACKGROUND_ID = 0, -1
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """(4, 4) camera-to-world of a camera at `eye` looking at `target` (OpenCV axes: x right, y down, z forward)."""
+    """(4, 4) camera-to-world of a camera at `eye` looking at `target` (OpenCV
+    axes: x right, y down, z forward)."""
     eye, target, up = (np.asarray(v, dtype=np.float64) for v in (eye, target, up))
     z = target - eye
     z /= np.linalg.norm(z)

@@ -30,7 +30,8 @@ def two_boxes():
 
 
 def above_cut(ids, index, depth, camera, min_height):
-    """Ground-truth pixels of box `index` at least `min_height` above the table (what the segmenter may keep)."""
+    """Ground-truth pixels of box `index` at least `min_height` above the
+    table (what the segmenter may keep)."""
     xyz, valid = camera.back_project(depth)
     return (ids == index) & valid.reshape(ids.shape) & (xyz[:, 2].reshape(ids.shape) >= min_height)
 

@@ -213,7 +213,8 @@ def test_geometry_helpers_validate():
 
 def test_planar_view_switches_to_point_to_point_and_tracks():
     """One face seen head-on (the synthetic top-down box): point-to-plane ICP cannot see in-plane motion
-    (every normal is +z) and reports a still object; "auto" detects the planar model and tracks the outline."""
+    (every normal is +z) and reports a still object; "auto" detects the planar model and tracks the
+    outline."""
     from lerobot_affordtraj.geometry.pointcloud import depth_to_points
     from lerobot_affordtraj.perception import IcpPoseTrackerConfig, make_tracker
     from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene

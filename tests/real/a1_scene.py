@@ -21,7 +21,8 @@ def scene(_i):
 
 
 def write_scene_recording(directory: Path, num_frames: int, name: str = "front") -> tuple[Path, Path]:
-    """(`.bag`, calibration JSON) of the scene; the camera 0.6 m up, looking at the cube from the robot side."""
+    """(`.bag`, calibration JSON) of the scene; the camera 0.6 m up, looking
+    at the cube from the robot side."""
     camera_to_base = look_at(eye=(0.05, 0.0, 0.6), target=(0.45, 0.0, 0.0), up=(1.0, 0.0, 0.0))
     bag = directory / f"{name}.bag"
     write_recording(

@@ -82,8 +82,9 @@ def test_enriched_dataset_labels_match_the_scene(enriched):
 
 
 def test_rollout_step_reproduces_the_enrichment(enriched):
-    """The saved `affordtraj_rgbd_perception` step, fed a frame as lerobot-rollout builds it (uint8 HWC colour,
-    uint16 mm depth through `prepare_observation_for_inference`), gives the enrichment's cloud and pose."""
+    """The saved `affordtraj_rgbd_perception` step, fed a frame as lerobot-rollout builds it (uint8 HWC
+    colour, uint16 mm depth through `prepare_observation_for_inference`), gives the enrichment's cloud and
+    pose."""
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
     from lerobot.policies.utils import prepare_observation_for_inference
     from lerobot.processor import DataProcessorPipeline

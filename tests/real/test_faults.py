@@ -1,18 +1,21 @@
-"""Faults during LeRobot's own `record()` / `rollout()` on the real followers with fakes at the hardware boundary.
+"""Faults during LeRobot's own `record()` / `rollout()` on the real followers
+with fakes at the hardware boundary.
 
 Each test checks that the arm is stopped (UR7e: `servoStop` on the control-interface autospec, then the script
-stopped and the interface closed; A1: the runtime's COMMAND session closed, which disables motion), that the error
-says what happened, and that every episode saved before the fault is intact (the dataset loads with them).
+stopped and the interface closed; A1: the runtime's COMMAND session closed, which disables motion), that the
+error says what happened, and that every episode saved before the fault is intact (the dataset loads with
+them).
 
 What LeRobot 0.6.1 does around our followers (these tests pin it down):
 
-* `record()`: an exception (or Ctrl-C) in the control loop leaves `record_loop`, `VideoEncodingManager.__exit__`
-  drops the episode in progress and finalizes the dataset, `record()`'s `finally` finalizes again, disconnects
-  the robot and the teleoperator, and the exception propagates. Saved episodes survive; the partial one is lost.
+* `record()`: an exception (or Ctrl-C) in the control loop leaves `record_loop`,
+  `VideoEncodingManager.__exit__` drops the episode in progress and finalizes the dataset, `record()`'s
+  `finally` finalizes again, disconnects the robot and the teleoperator, and the exception propagates. Saved
+  episodes survive; the partial one is lost.
 * `rollout()` (episodic): the exception leaves the policy loop, the strategy's `finally` *saves the partial
-  episode* (whatever frames it had), `teardown` finalizes, then (default `return_to_initial_position=True`) drives
-  the arm back to its initial joints for 3 s with no policy and no perception, disconnects, and the exception
-  propagates ("Rollout finished" is not logged).
+  episode* (whatever frames it had), `teardown` finalizes, then (default `return_to_initial_position=True`)
+  drives the arm back to its initial joints for 3 s with no policy and no perception, disconnects, and the
+  exception propagates ("Rollout finished" is not logged).
 """
 
 import json
@@ -93,9 +96,9 @@ def run_record(cfg, expect):
 
 # ---------------------------------------------------------------- record: camera frames stop
 def test_camera_frames_stop_mid_recording_ur7e(tmp_path, scene_files):
-    """A recording that ends in episode 2 (12 framesets; 1 s at 10 fps takes at most 11): the camera's read times
-    out, `record()` raises it, the arm is stopped, episode 1 is intact. (The fault is missed only if both
-    episodes together run fewer than 12 control steps, i.e. a control step takes over 160 ms.)"""
+    """A recording that ends in episode 2 (12 framesets; 1 s at 10 fps takes at most 11): the camera's read
+    times out, `record()` raises it, the arm is stopped, episode 1 is intact. (The fault is missed only if
+    both episodes together run fewer than 12 control steps, i.e. a control step takes over 160 ms.)"""
     _, calib, teleop = scene_files
     bag, _ = write_scene_recording(tmp_path, num_frames=12, name="short")
     root = tmp_path / "rec"
@@ -112,7 +115,8 @@ def test_camera_frames_stop_mid_recording_ur7e(tmp_path, scene_files):
 
 
 def test_camera_frames_stop_mid_recording_a1(tmp_path, scene_files):
-    """The same on the A1 (in-process fake runtime): the follower's COMMAND session is closed (motion disabled)."""
+    """The same on the A1 (in-process fake runtime): the follower's COMMAND
+    session is closed (motion disabled)."""
     from lerobot_affordtraj.cameras import RealSenseRGBDCameraConfig
     from lerobot_affordtraj.robots.affordtraj_a1 import AffordTrajA1Config
 
@@ -288,8 +292,8 @@ def write_cube_leaves_recording(directory: Path, calib: Path, visible: int, num_
 
 def test_object_lost_at_rollout(tmp_path, scene_files, checkpoint, caplog):
     """The cube leaves the view in frame 3 (frame 0: the rollout's initial observation; 1, 2: the first two
-    control steps): the perception step raises ObjectLostError naming the prompt, the rollout stops, the arm is
-    stopped. LeRobot saves the 2-frame partial episode and drives the arm home before disconnecting."""
+    control steps): the perception step raises ObjectLostError naming the prompt, the rollout stops, the arm
+    is stopped. LeRobot saves the 2-frame partial episode and drives the arm home before disconnecting."""
     from lerobot.scripts.lerobot_rollout import rollout
 
     from lerobot_affordtraj.perception import ObjectLostError
@@ -318,10 +322,11 @@ def test_object_lost_at_rollout(tmp_path, scene_files, checkpoint, caplog):
 
 # ---------------------------------------------------------------- rollout: Ctrl-C
 def test_ctrl_c_during_rollout(tmp_path, scene_files, checkpoint, caplog, python_sigint):
-    """A real SIGINT in the 2nd control step of episode 1 (LeRobot's episode 0): `rollout()`'s own handler turns
-    it into a graceful shutdown (no exception). LeRobot finishes that episode's reset phase (the arm is driven
-    home), saves the interrupted episode (2 frames) as a normal one, disconnects (servoStop) and logs "Rollout
-    finished". (`return_to_initial_position=False` only skips the second homing at teardown, to save time.)"""
+    """A real SIGINT in the 2nd control step of episode 1 (LeRobot's episode 0): `rollout()`'s own handler
+    turns it into a graceful shutdown (no exception). LeRobot finishes that episode's reset phase (the arm is
+    driven home), saves the interrupted episode (2 frames) as a normal one, disconnects (servoStop) and logs
+    "Rollout finished". (`return_to_initial_position=False` only skips the second homing at teardown, to save
+    time.)"""
     from lerobot.scripts.lerobot_rollout import rollout
 
     bag, calib, _ = scene_files

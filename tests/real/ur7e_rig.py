@@ -6,8 +6,9 @@ points run in the test process (not as CLIs) and everything else is real:
 * state: ur_rtde's real `RTDEReceiveInterface` reads a `FakeRTDEServer` (its own process, RTDE v2 on
   127.x.y.z:30004, `tests/robots/ur7e/fake_rtde_server.py`);
 * commands: `rtde_control.RTDEControlInterface`, the class the follower's driver instantiates at connect
-  (`driver._rtde_control_factory` looks it up on the `rtde_control` module), is replaced for the rig's lifetime
-  by `create_autospec(RTDEControlInterface)`; each connect gets a fresh autospec instance (`rig.controls`);
+  (`driver._rtde_control_factory` looks it up on the `rtde_control` module), is replaced for the rig's
+  lifetime by `create_autospec(RTDEControlInterface)`; each connect gets a fresh autospec instance
+  (`rig.controls`);
 * gripper: a `FakeRobotiq` (the URCap's ASCII protocol on a TCP port, a thread here);
 * camera: `affordtraj_realsense` playing a synthetic D455 `.bag` (`a1_scene.write_scene_recording`).
 
@@ -57,7 +58,8 @@ LEROBOT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 @contextlib.contextmanager
 def in_process():
-    """Run LeRobot's `record()` / `rollout()` inside the test: keep pytest's logging, restore signal handlers."""
+    """Run LeRobot's `record()` / `rollout()` inside the test: keep pytest's
+    logging, restore signal handlers."""
     from lerobot.scripts import lerobot_record, lerobot_rollout
 
     handlers = {sig: signal.getsignal(sig) for sig in LEROBOT_SIGNALS}
@@ -113,8 +115,8 @@ def watch_episodes():
 
 
 def at_servo_j(watch: EpisodeWatch, episode: int, count: int, action):
-    """An `on_servo_j` hook that runs `action()` once, in the `count`-th servoJ (1, 2, ...) of episode `episode`
-    (0-based, as LeRobot announces it); `hook.fired` tells whether it did."""
+    """An `on_servo_j` hook that runs `action()` once, in the `count`-th servoJ (1, 2, ...) of episode
+    `episode` (0-based, as LeRobot announces it); `hook.fired` tells whether it did."""
     seen = []
 
     def hook(control, q):
@@ -225,8 +227,8 @@ def servo_targets(control) -> np.ndarray:
 
 
 def assert_only_clamped_targets(control, q_measured=Q0) -> None:
-    """Every servoJ: one servo period, the configured lookahead/gain, inside the joint limits, within one step of
-    the measured joints (the fake arm holds `q_measured`), TCP inside the default workspace box."""
+    """Every servoJ: one servo period, the configured lookahead/gain, inside the joint limits, within one step
+    of the measured joints (the fake arm holds `q_measured`), TCP inside the default workspace box."""
     assert control.servoJ.called, "no servoJ was sent"
     for call in control.servoJ.call_args_list:
         q, speed, acc, period, lookahead, gain = call.args
@@ -245,7 +247,8 @@ def call_names(control) -> list[str]:
 
 
 def assert_stopped_on_disconnect(control) -> None:
-    """The follower's disconnect: servoStop, then the script is stopped and the interface closed; nothing after."""
+    """The follower's disconnect: servoStop, then the script is stopped and
+    the interface closed; nothing after."""
     names = call_names(control)
     assert names[-3:] == ["servoStop", "stopScript", "disconnect"], names[-8:]
 
@@ -253,8 +256,8 @@ def assert_stopped_on_disconnect(control) -> None:
 def record_config(
     rig: UR7eRig | None, bag: Path, calib: Path, root: Path, teleop: Path, robot=None, **dataset
 ):
-    """LeRobot's `RecordConfig` for `record()`: the follower on `rig` (or the `robot` config given), the scripted
-    teleoperator playing `teleop`, 2 episodes of 1 s at 10 fps into `root` (`dataset` overrides
+    """LeRobot's `RecordConfig` for `record()`: the follower on `rig` (or the `robot` config given), the
+    scripted teleoperator playing `teleop`, 2 episodes of 1 s at 10 fps into `root` (`dataset` overrides
     `DatasetRecordConfig` fields)."""
     from lerobot.configs.dataset import DatasetRecordConfig
     from lerobot.scripts.lerobot_record import RecordConfig

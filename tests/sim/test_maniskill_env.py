@@ -177,7 +177,8 @@ def test_single_object_frame_needs_the_first_pose():
 
 
 def test_converter_path_gives_the_adapters_frames():
-    """A raw env from `make_maniskill_env` + `maniskill_frame` (what a converter runs) = the adapter's frames."""
+    """A raw env from `make_maniskill_env` + `maniskill_frame` (what a
+    converter runs) = the adapter's frames."""
     spec = get_task_spec("PokeCube-v1")
     env = ManiSkillEnv(spec.env_id, num_points=NUM_POINTS)
     raw = env_module.make_maniskill_env(spec)

@@ -1,5 +1,5 @@
-"""One task registry: every list of tasks derives from `sim.maniskill.tasks.TASKS`, collected from one file per
-task; a new file is a new task."""
+"""One task registry: every list of tasks derives from `sim.maniskill.tasks.TASKS`, collected from one file
+per task; a new file is a new task."""
 
 import dataclasses
 import importlib.util
@@ -49,7 +49,8 @@ def test_every_task_view_derives_from_the_one_registry():
 
 
 def test_a_new_file_is_a_new_task(tmp_path):
-    """A copy of the registry package plus one file defining `SPEC` lists the new task everywhere it derives."""
+    """A copy of the registry package plus one file defining `SPEC` lists
+    the new task everywhere it derives."""
     package = tmp_path / "copied_tasks"
     package.mkdir()
     source = Path(tasks.__file__).parent
@@ -57,9 +58,11 @@ def test_a_new_file_is_a_new_task(tmp_path):
         shutil.copy(source / name, package / name)
     (package / "lift_peg.py").write_text(
         "from .spec import ManiSkillTaskSpec\n\n"
-        "SPEC = ManiSkillTaskSpec(env_id='LiftPeg-v1', description='Lift the peg.', control_mode='pd_ee_delta_pos',\n"
+        "SPEC = ManiSkillTaskSpec(env_id='LiftPeg-v1', description='Lift the peg.', "
+        "control_mode='pd_ee_delta_pos',\n"
         "    robot_uids='panda', max_episode_steps=100, source_actor='peg', target_actor=None,\n"
-        "    cloud_actors=('peg',), expected_segmentation_ids={'peg': 18}, planner_yield=0.9, table_order=0)\n"
+        "    cloud_actors=('peg',), expected_segmentation_ids={'peg': 18}, "
+        "planner_yield=0.9, table_order=0)\n"
     )
     spec = importlib.util.spec_from_file_location(
         "copied_tasks", package / "__init__.py", submodule_search_locations=[str(package)]

@@ -1,5 +1,6 @@
-"""The `affordtraj_a1_leader` teleoperator: the published Galaxea A1 SO-leader (its real class, its Feetech bus
-replaced at the hardware boundary by an autospec of LeRobot's `FeetechMotorsBus`), mapped to `affordtraj_a1`."""
+"""The `affordtraj_a1_leader` teleoperator: the published Galaxea A1 SO-leader (its real class, its Feetech
+bus replaced at the hardware boundary by an autospec of LeRobot's `FeetechMotorsBus`), mapped to
+`affordtraj_a1`."""
 
 import math
 from unittest import mock

@@ -1,1 +1,2 @@
-"""Tests of the UR7e follower against a fake RTDE controller process, a fake Robotiq URCap and fake cameras."""
+"""Tests of the UR7e follower against a fake RTDE controller process, a
+fake Robotiq URCap and fake cameras."""

@@ -1,4 +1,5 @@
-"""Fake cameras at the hardware boundary: they implement LeRobot's `Camera` interface and count their reads."""
+"""Fake cameras at the hardware boundary: they implement LeRobot's
+`Camera` interface and count their reads."""
 
 import numpy as np
 from lerobot.cameras import Camera

@@ -1,9 +1,10 @@
 """A fake Robotiq URCap socket server (ASCII protocol, what the gripper's URCap serves on TCP 63352).
 
-Speaks ``SET VAR n [VAR n ...]\\n`` -> ``ack`` and ``GET VAR\\n`` -> ``VAR n\\n`` (like the URCap: the ack has no
-newline, GET answers end with one). Simulates activation (``ACT`` 1 -> ``STA`` 1 for `activation_s`, then 3)
-and finger motion towards the requested ``POS`` at a speed set by ``SPE``; ``OBJ`` reports 0 while moving and
-3 at the target. Runs on a thread in the test process (plain sockets, nothing blocks the GIL), on a free port.
+Speaks ``SET VAR n [VAR n ...]\\n`` -> ``ack`` and ``GET VAR\\n`` -> ``VAR n\\n`` (like the URCap: the ack has
+no newline, GET answers end with one). Simulates activation (``ACT`` 1 -> ``STA`` 1 for `activation_s`, then
+3) and finger motion towards the requested ``POS`` at a speed set by ``SPE``; ``OBJ`` reports 0 while moving
+and 3 at the target. Runs on a thread in the test process (plain sockets, nothing blocks the GIL), on a free
+port.
 
 `mute()` makes it keep the connection but stop answering (a gripper that hangs); `commands` logs every line.
 """

@@ -1,11 +1,12 @@
 """A fake UR controller RTDE server (protocol v2) for the real `rtde_receive.RTDEReceiveInterface`.
 
-It runs in a separate *process* (ur_rtde's constructor holds the GIL while it waits for the first data package,
-so a server thread in the test process would never get to send it) and listens on `<host>:30004`, the port
-ur_rtde hard-codes. Each fake gets its own loopback address (`127.x.y.z`, all routed to `lo` on Linux), so
-parallel test runs never collide on the fixed port.
+It runs in a separate *process* (ur_rtde's constructor holds the GIL while it waits for the first data
+package, so a server thread in the test process would never get to send it) and listens on `<host>:30004`, the
+port ur_rtde hard-codes. Each fake gets its own loopback address (`127.x.y.z`, all routed to `lo` on Linux),
+so parallel test runs never collide on the fixed port.
 
-What it speaks (RTDE protocol v2, big-endian, every package = uint16 size incl. header + uint8 type + payload):
+What it speaks (RTDE protocol v2, big-endian, every package = uint16
+size incl. header + uint8 type + payload):
 
 * ``V`` request protocol version (uint16)            -> ``V`` uint8 accepted (1 for version 2)
 * ``v`` get controller version                      -> ``v`` 4 x uint32 (major, minor, bugfix, build)
@@ -377,7 +378,8 @@ class FakeRTDEServer:
         return int(self.shared.connections.value)
 
     def kill(self) -> None:
-        """SIGKILL the controller process: its sockets close at once, as on a pulled cable / crashed controller."""
+        """SIGKILL the controller process: its sockets close at once, as on a
+        pulled cable / crashed controller."""
         if self.process is not None and self.process.is_alive():
             self.process.kill()
             self.process.join(timeout=5.0)
