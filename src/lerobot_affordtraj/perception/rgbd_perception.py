@@ -116,7 +116,7 @@ class RgbdPerception:
         }
 
 
-@dataclass
+@dataclass(frozen=True)
 class PerceptionSettings:
     """What the enrichment (and later the rollout preprocessor) does with each frame.
 

@@ -27,7 +27,7 @@ the gripper never closes are skipped and reported by index.
 import json
 import logging
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -114,7 +114,7 @@ def enrich_dataset(
             f"the camera records of {root} have no camera {settings.camera!r} "
             f"(have {sorted(records.get('cameras', {}))})."
         )
-    settings.camera_record = records["cameras"][settings.camera]
+    settings = replace(settings, camera_record=records["cameras"][settings.camera])  # the caller's stays
     state_names = list(src.meta.features[OBS_STATE]["names"])
     action_names = list(src.meta.features[ACTION]["names"])
     tcp_cols = _require_names(
