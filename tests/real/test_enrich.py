@@ -2,6 +2,7 @@
 and the rollout preprocessor step reproducing the enrichment's processing from the same frames."""
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -129,6 +130,4 @@ def test_enrich_errors_name_the_fix(enriched, tmp_path):
     with pytest.raises(RuntimeError, match="every episode was skipped.*object lost at frame 0"):
         enrich_dataset("local/recorded", tmp / "rec", tmp_path / "green", settings("green"))
     with pytest.raises(ValueError, match="no 'observation.images.side'"):
-        s = settings()
-        s.camera = "side"
-        enrich_dataset("local/recorded", tmp / "rec", tmp_path / "side", s)
+        enrich_dataset("local/recorded", tmp / "rec", tmp_path / "side", replace(settings(), camera="side"))
