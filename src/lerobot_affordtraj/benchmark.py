@@ -135,7 +135,8 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
 
 
 def load_records(path: Path) -> list[dict]:
-    """The records of a results file (none when it does not exist); a torn last line is reported and skipped."""
+    """The records of a results file (none when it does not exist); a torn last line is reported and
+    skipped."""
     if not path.exists():
         return []
     records = []
@@ -279,8 +280,8 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
         meta = json.loads(meta_path.read_text())
         if len(meta["demo_seeds"]) < num_demos:
             raise ValueError(
-                f"{data} holds {len(meta['demo_seeds'])} demos, the cell needs {num_demos}: use another --output_dir "
-                "(the benchmark never mixes demo sets)."
+                f"{data} holds {len(meta['demo_seeds'])} demos, the cell needs {num_demos}: use another "
+                "--output_dir (the benchmark never mixes demo sets)."
             )
     else:
         for path in (data, Path(f"{data}_memory"), Path(f"{data}_planner")):
@@ -448,7 +449,8 @@ def run_benchmark(
     output_dir: Path,
     results: Path,
 ) -> list[dict]:
-    """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it finishes."""
+    """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it
+    finishes."""
     from .configuration_affordtraj import CONDITIONING_MODES
 
     for task in tasks:
@@ -489,7 +491,10 @@ def _fmt_cell(records: list[dict]) -> str:
     if len(records) == 1:
         r = records[0]
         lo, hi = r["wilson95"]
-        return f"{r['successes']}/{r['episodes']} = {100 * r['success_rate']:.0f} [{100 * lo:.0f}, {100 * hi:.0f}]"
+        return (
+            f"{r['successes']}/{r['episodes']} = {100 * r['success_rate']:.0f} "
+            f"[{100 * lo:.0f}, {100 * hi:.0f}]"
+        )
     rates = np.array([100 * r["success_rate"] for r in records])
     return f"{rates.mean():.1f} ± {rates.std(ddof=1):.1f} ({len(records)} seeds)"
 
@@ -526,8 +531,8 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
             avg = f"{shown:.1f}" + ("" if len(tasks) == len(TASK_ORDER) else f" (all 6 tasks: {full:.1f})")
             lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg} |")
     legend = (
-        "Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's `eval_seed`; "
-        "several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials."
+        "Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's "
+        "`eval_seed`; several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials."
     )
     lines += ["", legend, ""]
     tests = []
@@ -549,7 +554,10 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
                     )
     if tests:
         name = METHOD_NAMES.get(baseline, baseline)
-        header = f"| task | method | training seed | paired episodes | only method succeeds | only {name} succeeds | p |"
+        header = (
+            "| task | method | training seed | paired episodes | only method succeeds "
+            f"| only {name} succeeds | p |"
+        )
         lines += [
             f"Paired exact McNemar against {name} on shared evaluation seeds:",
             "",

@@ -31,7 +31,8 @@ def read_json(path: Path, what: str) -> dict:
 
 
 def check_safetensors(path: Path, what: str) -> None:
-    """Open `path`'s header (cheap) or raise ValueError naming the file: truncated, empty or not safetensors."""
+    """Open `path`'s header (cheap) or raise ValueError naming the file: truncated, empty or not
+    safetensors."""
     try:
         with safe_open(str(path), framework="pt") as f:
             f.keys()
@@ -63,8 +64,9 @@ def check_checkpoint_dir(name: str | Path, need_config: bool = True) -> Path | N
     if not path.exists():
         if looks_like_local_path(str(name)):
             raise FileNotFoundError(
-                f"No checkpoint directory {path}: it does not exist. Pass the `pretrained_model` folder of a "
-                "run (e.g. outputs/train/<run>/checkpoints/last/pretrained_model) or a Hub repo id 'user/model'."
+                f"No checkpoint directory {path}: it does not exist. Pass the `pretrained_model` folder of "
+                "a run (e.g. outputs/train/<run>/checkpoints/last/pretrained_model) or a Hub repo id "
+                "'user/model'."
             )
         return None
     if not path.is_dir():
@@ -83,8 +85,8 @@ def check_checkpoint_dir(name: str | Path, need_config: bool = True) -> Path | N
         if kind != POLICY_TYPE:
             raise ValueError(
                 f"{path / CONFIG} describes a {kind!r} policy, not {POLICY_TYPE!r}: load it with LeRobot's "
-                f"factory (`lerobot.policies.factory.get_policy_class({kind!r}).from_pretrained`), or pass an "
-                "affordtraj checkpoint."
+                f"factory (`lerobot.policies.factory.get_policy_class({kind!r}).from_pretrained`), or pass "
+                "an affordtraj checkpoint."
             )
     if not (path / WEIGHTS).is_file():
         raise FileNotFoundError(

@@ -428,8 +428,9 @@ class AffordTrajConfig(PreTrainedConfig):
         )
         if self.horizon < needed:
             raise ValueError(
-                f"`horizon` ({self.horizon}) must be at least n_obs_steps + action_drop_n_last_frames (when the "
-                f"sampler keeps those frames) and n_obs_steps + affordance_horizon (pose model): {needed}."
+                f"`horizon` ({self.horizon}) must be at least n_obs_steps + action_drop_n_last_frames "
+                "(when the sampler keeps those frames) and n_obs_steps + affordance_horizon (pose model): "
+                f"{needed}."
             )
         for name in (
             "trajectory_d_model",
@@ -450,8 +451,8 @@ class AffordTrajConfig(PreTrainedConfig):
             and not self.anchor_camera
         ):
             raise ValueError(
-                "an affordance memory in anchor_mode='perception' needs `anchor_camera` (the RGB-D camera whose "
-                "view is matched against the memory), e.g. --policy.anchor_camera=base_camera; or use "
+                "an affordance memory in anchor_mode='perception' needs `anchor_camera` (the RGB-D camera "
+                "whose view is matched against the memory), e.g. --policy.anchor_camera=base_camera; or use "
                 "--policy.anchor_mode=privileged in simulation."
             )
         if self.trajectory_d_model % self.trajectory_num_heads != 0:
@@ -459,7 +460,8 @@ class AffordTrajConfig(PreTrainedConfig):
 
     @property
     def anchor(self) -> AnchorSettings:
-        """The `anchor_<name>` fields as the anchor step's settings (the others at `AnchorSettings`' defaults)."""
+        """The `anchor_<name>` fields as the anchor step's settings (the others at `AnchorSettings`'
+        defaults)."""
         prefix = "anchor_"
         return AnchorSettings(
             **{

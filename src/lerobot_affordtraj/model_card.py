@@ -16,7 +16,8 @@ DISTRIBUTION = "lerobot_policy_affordtraj"
 PAPER_TITLE = "AffordTrajDP: Dynamic Affordance-Guided Visuomotor Policy Learning for Robotic Manipulation"
 PAPER_AUTHORS = "Gaoyuan Wu and Ziyu Shan and Haoyang Du and Yuyao Jiang and Ziwei Wang"
 
-#: What each `--policy.conditioning` adds to DP3 (the paper's method names are `configuration_affordtraj.METHOD_NAMES`).
+#: What each `--policy.conditioning` adds to DP3 (the paper's method names are
+#: `configuration_affordtraj.METHOD_NAMES`).
 CONDITIONING_SUMMARY = {
     "dp3": "no affordance input",
     "center": "the object centre",
@@ -120,7 +121,8 @@ def _results_markdown(results: list[dict] | None) -> str:
     for r in results:
         lo, hi = r["wilson95"]
         lines.append(
-            f"| {r['task']} | {r['successes']}/{r['episodes']} = {100 * r['successes'] / r['episodes']:.0f} % "
+            f"| {r['task']} | {r['successes']}/{r['episodes']} = "
+            f"{100 * r['successes'] / r['episodes']:.0f} % "
             f"| {100 * lo:.1f}–{100 * hi:.1f} % | {r['eval_seeds'][0]}–{r['eval_seeds'][1]} |"
         )
     return "\n".join(lines)

@@ -186,8 +186,8 @@ def check_inputs(config: AffordTrajConfig, batch: dict[str, Tensor], time_dim: b
         if not torch.is_tensor(value) or value.dtype != torch.float32:
             got = value.dtype if torch.is_tensor(value) else type(value).__name__
             raise ValueError(
-                f"'{key}' is {got}; the policy computes in float32: pass float32 tensors (e.g. `.float()`), as "
-                "the policy's preprocessor does for dataset and env observations."
+                f"'{key}' is {got}; the policy computes in float32: pass float32 tensors (e.g. `.float()`), "
+                "as the policy's preprocessor does for dataset and env observations."
             )
         shape = tuple(value.shape)
         ok = len(shape) == lead + len(expected) and all(
@@ -337,7 +337,8 @@ class AffordTrajModel(nn.Module):
         return pose_apply(batch[OBS_INITIAL_OBJECT_POSE], in_object)
 
     def pose_history(self, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """(frame (B, 7), history (B, T, 7)): the target frame now and the object poses in it (eq:src_in_tgt)."""
+        """(frame (B, 7), history (B, T, 7)): the target frame now and the object poses in it
+        (eq:src_in_tgt)."""
         frame = batch[OBS_TARGET_POSE][:, -1]
         return frame, pose_in_frame(frame.unsqueeze(1), batch[OBS_OBJECT_POSE])
 
@@ -419,14 +420,16 @@ class AffordTrajModel(nn.Module):
         return sample
 
     def generate_actions(self, batch: dict[str, Tensor], noise: Tensor | None = None) -> Tensor:
-        """(B, n_action_steps, A) normalized actions from observations with time dims (B, n_obs_steps, ...)."""
+        """(B, n_action_steps, A) normalized actions from observations with time dims (B, n_obs_steps,
+        ...)."""
         return self.generate_actions_and_trajectory(batch, noise)[0]
 
     def generate_actions_and_trajectory(
         self, batch: dict[str, Tensor], noise: Tensor | None = None
     ) -> tuple[Tensor, Tensor | None]:
         """The actions of `generate_actions` and the trajectory they were conditioned on: (B, H, 3) tau
-        (normalized point-cloud coordinates; (B, H, D) for other trajectory conditionings), None without one."""
+        (normalized point-cloud coordinates; (B, H, D) for other trajectory conditionings), None without
+        one."""
         trajectory = self.trajectory(batch) if self.trajectory_encoder is not None else None
         actions = self.conditional_sample(self.encode_observations(batch, trajectory), noise=noise)
         start = self.config.n_obs_steps - 1

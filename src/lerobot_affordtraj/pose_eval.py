@@ -208,7 +208,8 @@ def summarize(errors: list[EpisodeErrors], horizon: int, n_boot: int = 2000, see
 
 
 def beats_trivial(summary: dict, frame_set: str = "moving", metric: str = "translation_mm") -> bool:
-    """True when at every k the paired interval of model - trivial lies below 0 for both trivial predictors."""
+    """True when at every k the paired interval of model - trivial lies below 0 for both trivial
+    predictors."""
     cells = summary[frame_set][metric].values()
     return all(cell[f"model-{p}"]["hi"] < 0 for cell in cells for p in TRIVIAL)
 

@@ -142,7 +142,8 @@ class SyntheticScene:
         return self.centre(t) + yaw_matrix(self.yaw(t)) @ CONTACT_LOCAL
 
     def render(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Ray-cast the camera view at step t: rgb (H, W, 3) uint8, depth (H, W) float32 m, seg (H, W) int32."""
+        """Ray-cast the camera view at step t: rgb (H, W, 3) uint8, depth (H, W) float32 m, seg (H, W)
+        int32."""
         cam = self.camera
         k_inv = np.linalg.inv(cam.intrinsics.astype(np.float64))
         u, v = np.meshgrid(np.arange(cam.width) + 0.5, np.arange(cam.height) + 0.5)
@@ -293,8 +294,9 @@ def make_synthetic_dataset(
     """Write a synthetic affordtraj LeRobotDataset to `root` (which must not exist) and return it.
 
     Uses LeRobot's own `create` / `add_frame` / `save_episode` / `finalize`, so stats exist for every
-    float feature. Episode i's scene is `SyntheticScene.sample(np.random.default_rng([seed, i]), motion_onset)`;
-    with `motion_onset` the box rests until that step (objects that move only late in an episode).
+    float feature. Episode i's scene is
+    `SyntheticScene.sample(np.random.default_rng([seed, i]), motion_onset)`; with `motion_onset` the box
+    rests until that step (objects that move only late in an episode).
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 

@@ -15,9 +15,9 @@ Modes:
   Without a camera image it takes the task's medoid entry (the most typical demonstrated contact).
 
 Fallback: when correspondence or depth fails (too few features, no depth at the matched pixel, a contact
-that does not lie on the object's back-projected points) and
-`transfer_fallback="memory_contact"`, the retrieved entry's object-frame contact is used and `Anchor.fallback_reason` says why (the
-preprocessor step logs it); with "error" the failure is raised.
+that does not lie on the object's back-projected points) and `transfer_fallback="memory_contact"`, the
+retrieved entry's object-frame contact is used and `Anchor.fallback_reason` says why (the preprocessor
+step logs it); with "error" the failure is raised.
 """
 
 from dataclasses import dataclass
@@ -182,13 +182,14 @@ def check_depth_units(depth_m: np.ndarray, key: str, keys: CameraKeys) -> None:
     lo, hi = PLAUSIBLE_DEPTH_M
     if median > hi:
         raise ValueError(
-            f"'{key}' has a median depth of {median:.1f} m: that is millimetres read as metres. Pass millimetre "
-            f"depth as '{keys.image_depth}' (LeRobot's convention; converted here), or metres as '{keys.depth}'."
+            f"'{key}' has a median depth of {median:.1f} m: that is millimetres read as metres. Pass "
+            f"millimetre depth as '{keys.image_depth}' (LeRobot's convention; converted here), or metres "
+            f"as '{keys.depth}'."
         )
     if median < lo:
         raise ValueError(
-            f"'{key}' has a median depth of {median * 1000:.2f} mm: that is metres read as millimetres. Pass metres "
-            f"as '{keys.depth}', or millimetres as '{keys.image_depth}'."
+            f"'{key}' has a median depth of {median * 1000:.2f} mm: that is metres read as millimetres. "
+            f"Pass metres as '{keys.depth}', or millimetres as '{keys.image_depth}'."
         )
 
 
@@ -228,8 +229,8 @@ def rgbd_view(
         mask = np.isin(seg, list(target_segmentation_ids))
     else:
         raise ValueError(
-            f"the anchor estimate needs the target object's mask: '{keys.mask}', or '{keys.segmentation}' with "
-            "the target's segmentation ids (--policy.anchor_target_segmentation_ids)."
+            f"the anchor estimate needs the target object's mask: '{keys.mask}', or '{keys.segmentation}' "
+            "with the target's segmentation ids (--policy.anchor_target_segmentation_ids)."
         )
     # Metres (the processors' key, and memory datasets written before depth followed LeRobot's convention),
     # else LeRobot's stored depth in millimetres ((1, H, W) from a dataset, (H, W, 1) from a robot).
@@ -247,8 +248,8 @@ def rgbd_view(
         check_depth_units(depth, keys.image_depth if stored_mm else keys.depth, keys)
     elif need_depth:
         raise ValueError(
-            f"contact transfer needs '{keys.depth}' (metres) or '{keys.image_depth}' (LeRobot's depth, millimetres), "
-            "aligned to the colour image."
+            f"contact transfer needs '{keys.depth}' (metres) or '{keys.image_depth}' (LeRobot's depth, "
+            "millimetres), aligned to the colour image."
         )
     k = get(keys.intrinsics, 2, required=intrinsics is None)
     t = get(keys.cam_to_world, 2, required=cam_to_world is None)

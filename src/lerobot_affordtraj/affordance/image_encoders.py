@@ -93,8 +93,9 @@ class CLIPImageEncoder:
         model_dir = Path(model_dir)
         if not (model_dir / "config.json").is_file():
             raise FileNotFoundError(
-                f"No CLIP model in {model_dir} (config.json missing). Point `model_dir` at a directory made by "
-                "CLIPVisionModelWithProjection.save_pretrained (e.g. a downloaded openai/clip-vit-base-patch32)."
+                f"No CLIP model in {model_dir} (config.json missing). Point `model_dir` at a directory "
+                "made by CLIPVisionModelWithProjection.save_pretrained (e.g. a downloaded "
+                "openai/clip-vit-base-patch32)."
             )
         self.model = (
             CLIPVisionModelWithProjection.from_pretrained(model_dir, local_files_only=True).to(device).eval()

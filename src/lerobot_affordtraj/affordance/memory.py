@@ -71,7 +71,8 @@ class AffordanceMemory:
                 )
             if crop_t.shape[1:] != self.crop.shape[1:]:
                 raise ValueError(
-                    f"crop shape {tuple(crop_t.shape[1:])} differs from the memory's {tuple(self.crop.shape[1:])}."
+                    f"crop shape {tuple(crop_t.shape[1:])} differs from the memory's "
+                    f"{tuple(self.crop.shape[1:])}."
                 )
         first = len(self) == 0
 

@@ -108,8 +108,8 @@ def build_memory_from_dataset(
     for name, ds in (("dataset", dataset), ("motion dataset", motion_dataset)):
         if ds is not None and ds.meta.episodes is None:
             raise ValueError(
-                f"the {name} has no episode index (a dataset object just written with `create` / `finalize`): "
-                "reload it with LeRobotDataset(repo_id, root=...) first."
+                f"the {name} has no episode index (a dataset object just written with `create` / "
+                "`finalize`): reload it with LeRobotDataset(repo_id, root=...) first."
             )
     total = dataset.meta.total_episodes
     episodes = list(range(total)) if episodes is None else [int(e) for e in episodes]
@@ -122,7 +122,8 @@ def build_memory_from_dataset(
     if motion_dataset.meta.total_episodes != dataset.meta.total_episodes:
         raise ValueError(
             f"the motion dataset has {motion_dataset.meta.total_episodes} episodes, the memory dataset "
-            f"{dataset.meta.total_episodes}: pass the demos' own dataset (episode i of one is episode i of the other)."
+            f"{dataset.meta.total_episodes}: pass the demos' own dataset (episode i of one is episode i of "
+            "the other)."
         )
     memory = AffordanceMemory()
     for ep in progress(episodes, desc="affordance memory", unit="episode"):

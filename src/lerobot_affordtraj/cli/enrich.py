@@ -108,8 +108,8 @@ def main(cfg: EnrichConfig) -> None:
         )
     print(
         f"affordtraj-enrich: {report.written}/{report.episodes} episodes, {report.frames} frames "
-        f"({report.seconds_per_frame * 1000:.0f} ms/frame) -> {cfg.output_root} (+ {cfg.output_root}_memory); "
-        f"skipped: {report.skipped or 'none'}"
+        f"({report.seconds_per_frame * 1000:.0f} ms/frame) -> {cfg.output_root} "
+        f"(+ {cfg.output_root}_memory); skipped: {report.skipped or 'none'}"
     )
 
 

@@ -1,7 +1,8 @@
 """`affordtraj-eval-pose`: the pose-prediction table of a checkpoint on held-out demos.
 
     affordtraj-eval-pose --policy.path=outputs/train/checkpoints/last/pretrained_model \
-        --dataset.repo_id=local/pushcube_heldout --dataset.root=data/pushcube_heldout --output_dir=outputs/eval_pose
+        --dataset.repo_id=local/pushcube_heldout --dataset.root=data/pushcube_heldout \
+        --output_dir=outputs/eval_pose
 
 Translation (mm) and rotation (deg) error at each k = 1..H of the checkpoint's pose model, of holding
 the last pose and of constant-velocity extrapolation, with 95 % intervals (bootstrap over episodes),
@@ -42,7 +43,8 @@ logger = logging.getLogger(__name__)
 @dataclass
 class PolicyRef:
     """Args:
-    path: A checkpoint directory (`.../checkpoints/<step>/pretrained_model`) with the policy and its processors.
+    path: A checkpoint directory (`.../checkpoints/<step>/pretrained_model`) with the policy and its
+        processors.
     """
 
     path: str | None = None
@@ -65,7 +67,8 @@ class EvalPoseDatasetConfig:
 @dataclass
 class EvalPoseConfig:
     """Args:
-    policy: The checkpoint (`--policy.path`); its conditioning must have a pose model ("traj", "spot" or "full").
+    policy: The checkpoint (`--policy.path`); its conditioning must have a pose model ("traj", "spot" or
+        "full").
     dataset: The held-out demos.
     output_dir: Where pose_eval.md / .json / .png are written (created; existing files are replaced).
     history_noise_mm: Std (mm, per axis) of the translation noise of the noisy-history run (0: skip that run).
@@ -105,8 +108,8 @@ class PosePredictor:
         config = self.policy.config
         if self.policy.model.pose_model is None:
             raise ValueError(
-                f"the checkpoint at {path} has conditioning={config.conditioning!r}, which has no pose model; "
-                "only 'traj', 'spot' and 'full' checkpoints predict poses."
+                f"the checkpoint at {path} has conditioning={config.conditioning!r}, which has no pose "
+                "model; only 'traj', 'spot' and 'full' checkpoints predict poses."
             )
         pre, _ = make_pre_post_processors(config, pretrained_path=path)
         self.geometry = next(s for s in pre.steps if isinstance(s, AffordTrajGeometryNormalizerStep))

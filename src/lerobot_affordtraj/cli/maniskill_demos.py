@@ -54,7 +54,8 @@ def main(cfg: DemosConfig) -> None:
         if report.planner:
             print(
                 f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "
-                f"control mode {report.planner['conversion']}, {report.planner['seconds_plan_and_convert']:.0f} s"
+                f"control mode {report.planner['conversion']}, "
+                f"{report.planner['seconds_plan_and_convert']:.0f} s"
             )
         print(
             f"{task}: {report.succeeded}/{report.requested} demos from {report.attempted} attempts "

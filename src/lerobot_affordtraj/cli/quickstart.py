@@ -148,12 +148,13 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
 
     t0 = time.perf_counter()
     eval_dir = run_dir / "eval"
+    env_perception = cfg.anchor_mode == "perception" and cfg.conditioning != "dp3"
     eval_cmd = [
         str(bin_dir / "lerobot-eval"),
         f"--policy.path={ckpt}",
         "--env.type=maniskill",
         f"--env.task={cfg.task}",
-        f"--env.perception={'true' if cfg.anchor_mode == 'perception' and cfg.conditioning != 'dp3' else 'false'}",
+        f"--env.perception={'true' if env_perception else 'false'}",
         f"--eval.n_episodes={cfg.eval_episodes}",
         "--eval.batch_size=1",
         f"--seed={cfg.eval_seed}",
@@ -205,8 +206,10 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
     print(
         f"\n{cfg.task} [{cfg.conditioning}]: success {k}/{n} = {100 * k / max(n, 1):.1f} % "
         f"(95 % Wilson interval {100 * lo:.1f}-{100 * hi:.1f} %), {timings['total_s'] / 60:.1f} min total "
-        f"(demos {timings['demos_s']:.0f} s, train {timings['train_s']:.0f} s, eval {timings['eval_s']:.0f} s)\n"
-        f"videos: {eval_dir / 'videos'}\nplot: {plot.resolve()}\nsummary: {(run_dir / 'summary.json').resolve()}"
+        f"(demos {timings['demos_s']:.0f} s, train {timings['train_s']:.0f} s, "
+        f"eval {timings['eval_s']:.0f} s)\n"
+        f"videos: {eval_dir / 'videos'}\nplot: {plot.resolve()}\n"
+        f"summary: {(run_dir / 'summary.json').resolve()}"
     )
     return summary
 

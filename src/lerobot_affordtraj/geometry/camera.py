@@ -37,7 +37,8 @@ class PinholeCamera:
         k = np.asarray(self.intrinsics, dtype=np.float64)
         if k.shape != (3, 3) or not np.isfinite(k).all() or k[0, 0] <= 0 or k[1, 1] <= 0:
             raise ValueError(
-                f"PinholeCamera.intrinsics must be a finite (3, 3) K with positive focal lengths, got {k.tolist()}."
+                "PinholeCamera.intrinsics must be a finite (3, 3) K with positive focal lengths, "
+                f"got {k.tolist()}."
             )
         self.intrinsics = k
         t = np.eye(4) if self.cam_to_world is None else np.asarray(self.cam_to_world, dtype=np.float64)
@@ -78,7 +79,8 @@ class PinholeCamera:
         return self.cam_to_world[:3, 3].copy()
 
     def back_project(self, depth_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Every pixel of a metric depth image in the world frame: (xyz (H*W, 3) float32, valid (H*W,) bool)."""
+        """Every pixel of a metric depth image in the world frame: (xyz (H*W, 3) float32, valid (H*W,)
+        bool)."""
         return depth_to_points(depth_m, self.intrinsics, self.cam_to_world)
 
 

@@ -18,7 +18,8 @@ _RESAMPLED_CLOUDS = 0
 
 
 class EmptyCloudError(ValueError):
-    """No point of a frame survives the filters (validity, workspace crop, segmentation): there is no cloud."""
+    """No point of a frame survives the filters (validity, workspace crop, segmentation): there is no
+    cloud."""
 
 
 def farthest_point_sample(xyz: np.ndarray, n: int, start_index: int = 0) -> np.ndarray:

@@ -175,7 +175,8 @@ def perturb_poses(
     poses: Tensor, translation_std: float, rotation_std_deg: float, generator: torch.Generator | None = None
 ) -> Tensor:
     """Poses (..., 7) with per-axis Gaussian translation noise (std `translation_std`, the poses' units) and
-    a rotation of Gaussian angle (std `rotation_std_deg`) about a uniformly random axis, independent per pose."""
+    a rotation of Gaussian angle (std `rotation_std_deg`) about a uniformly random axis, independent per
+    pose."""
 
     def randn(*shape):
         return torch.randn(*shape, generator=generator, dtype=poses.dtype).to(poses.device)

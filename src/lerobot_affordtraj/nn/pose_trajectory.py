@@ -5,8 +5,8 @@ each future pose's deviation from a reference continuation of the history (`refe
 translation; the rotation held or continued at its last angular velocity, `rotation_reference`): 6 numbers
 per step, the translation residual and the rotation residual as a rotation vector, divided by
 scales fitted to the training data, one per future step k and channel (their RMS over the first
-`scale_fit_batches` training batches, kept as buffers in the checkpoint). A zero sample is the reference, and the
-diffused variable has unit scale whatever the task's speeds and the point cloud's extent. Rotations
+`scale_fit_batches` training batches, kept as buffers in the checkpoint). A zero sample is the reference,
+and the diffused variable has unit scale whatever the task's speeds and the point cloud's extent. Rotations
 are rebuilt from rotation vectors, so every sample is a unit quaternion by construction (the
 paper diffuses [t; q] and renormalises q after each step). See docs/pose_model.md.
 

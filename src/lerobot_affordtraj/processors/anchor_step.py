@@ -256,8 +256,9 @@ class AffordTrajAnchorStep(_AnchorStepFields):
 
             if self.memory.encoder and self.memory.encoder != self.settings.image_encoder:
                 raise ValueError(
-                    f"the affordance memory was built with image encoder {self.memory.encoder!r} but the step "
-                    f"uses {self.settings.image_encoder!r}: rebuild the memory or set image_encoder={self.memory.encoder!r}."
+                    f"the affordance memory was built with image encoder {self.memory.encoder!r} but the "
+                    f"step uses {self.settings.image_encoder!r}: rebuild the memory or set "
+                    f"image_encoder={self.memory.encoder!r}."
                 )
             self._encoder = make_image_encoder(self.settings.image_encoder, self.settings.image_encoder_path)
             self._matcher = (
@@ -277,15 +278,17 @@ class AffordTrajAnchorStep(_AnchorStepFields):
         if not (need_contact or need_target or need_initial or need_replay):
             return transition
         if OBS_OBJECT_POSE not in obs:
+            wanted = [k for k, n in ((OBS_CONTACT_POINT, need_contact), (OBS_TARGET_POSE, need_target)) if n]
             raise ValueError(
-                f"affordtraj_anchor needs '{OBS_OBJECT_POSE}' (the tracked pose of the manipulated object) to "
-                f"produce {[k for k, n in ((OBS_CONTACT_POINT, need_contact), (OBS_TARGET_POSE, need_target)) if n]}."
+                f"affordtraj_anchor needs '{OBS_OBJECT_POSE}' (the tracked pose of the manipulated object) "
+                f"to produce {wanted}."
             )
         pose = batched(torch.as_tensor(obs[OBS_OBJECT_POSE], dtype=torch.float32).cpu(), 1)
         if pose.ndim != 2:
             raise ValueError(
-                f"affordtraj_anchor got '{OBS_OBJECT_POSE}' of shape {tuple(pose.shape)} (a training batch?): "
-                f"datasets must carry '{OBS_CONTACT_POINT}' and '{OBS_TARGET_POSE}' labels."
+                f"affordtraj_anchor got '{OBS_OBJECT_POSE}' of shape {tuple(pose.shape)} "
+                f"(a training batch?): datasets must carry '{OBS_CONTACT_POINT}' and "
+                f"'{OBS_TARGET_POSE}' labels."
             )
         check_pose(pose, OBS_OBJECT_POSE)
         starts = self._episode_starts(obs, pose)
@@ -366,8 +369,9 @@ class AffordTrajAnchorStep(_AnchorStepFields):
             self._log_fallback(anchor.fallback_reason)
         if self.produce_replay and int(self.memory.motion_length[anchor.entry]) < 2:
             raise ValueError(
-                f"affordtraj_anchor (AffordDP replay): memory entry {anchor.entry} holds no demo motion. Rebuild "
-                "the memory with `affordtraj-build-memory --motion_dataset.repo_id=<the demos' dataset> "
+                f"affordtraj_anchor (AffordDP replay): memory entry {anchor.entry} holds no demo motion. "
+                "Rebuild the memory with `affordtraj-build-memory "
+                "--motion_dataset.repo_id=<the demos' dataset> "
                 "--motion_dataset.root=<its root>` (the dataset with every frame's observation.object_pose)."
             )
         c_world = pose_apply(pose[b], torch.as_tensor(anchor.contact_in_object, dtype=torch.float32))
@@ -389,8 +393,9 @@ class AffordTrajAnchorStep(_AnchorStepFields):
         n, starts = self.transfer_fallbacks, sum(self.method_counts.values())
         logger.log(
             sparse_warning_level(n),
-            "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame contact. "
-            "Fallbacks so far: %d of %d episode starts (warned again at 10, 100, ...; each one at DEBUG).",
+            "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame "
+            "contact. Fallbacks so far: %d of %d episode starts (warned again at 10, 100, ...; each one "
+            "at DEBUG).",
             reason,
             n,
             starts,

@@ -39,7 +39,8 @@ RGBD_PERCEPTION_STEP_NAME = "affordtraj_rgbd_perception"
 
 
 def load_perception_settings(path: str | Path) -> "PerceptionSettings":
-    """The `perception` block of an enriched dataset's `meta/affordtraj_enrich.json` (or of that file's dir)."""
+    """The `perception` block of an enriched dataset's `meta/affordtraj_enrich.json` (or of that file's
+    dir)."""
     from ..checkpoint_files import read_json
     from ..perception.rgbd_perception import PerceptionSettings
 
@@ -120,8 +121,9 @@ class AffordTrajRgbdPerceptionStep(ProcessorStep):
         for key in (keys.image, depth_key):
             if key not in obs:
                 raise ValueError(
-                    f"{RGBD_PERCEPTION_STEP_NAME}: the observation has no {key!r} (keys: {sorted(obs)}). The robot must "
-                    f"have an RGB-D camera named {self.settings.camera!r} (colour and `_depth`), as when recording."
+                    f"{RGBD_PERCEPTION_STEP_NAME}: the observation has no {key!r} (keys: {sorted(obs)}). "
+                    f"The robot must have an RGB-D camera named {self.settings.camera!r} (colour and "
+                    "`_depth`), as when recording."
                 )
         images, depths = obs[keys.image], obs[depth_key]
         batch = images.shape[0]
