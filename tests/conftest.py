@@ -16,7 +16,8 @@ def synthetic_dataset(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def camera_dataset(tmp_path_factory):
-    """A 3-episode synthetic dataset with the top RGB-D camera (images, depth, segmentation, K, extrinsics)."""
+    """A 3-episode synthetic dataset with the top RGB-D camera (images, depth, segmentation, K,
+    extrinsics)."""
     root = tmp_path_factory.mktemp("data") / "synthetic_rgbd"
     return make_synthetic_dataset(
         root, repo_id="local/affordtraj_rgbd", num_episodes=3, episode_length=24, num_points=64, camera=True

@@ -70,7 +70,10 @@ pre, post = make_pre_post_processors(policy.config, pretrained_path=ckpt)
 env = SyntheticReachEnv(num_points=policy.config.num_points)
 obs, _ = env.reset(seed=4242)
 for t in range(3):
-    raw = {k: (v[None] if not isinstance(v, dict) else {c: i[None] for c, i in v.items()}) for k, v in obs.items()}
+    raw = {
+        k: (v[None] if not isinstance(v, dict) else {c: i[None] for c, i in v.items()})
+        for k, v in obs.items()
+    }
     batch = pre({**preprocess_observation(raw), "task": [env.task_description]})
     action, tau = policy.select_action_and_trajectory(batch)
     action = post(action)[0].numpy()
@@ -131,7 +134,8 @@ def test_two_consecutive_lerobot_eval_episodes_carry_no_state(checkpoint, tmp_pa
         contact = np.array([float(v) for v in contact.split(",")])
         first_pose = np.array([float(v) for v in first_pose.split(",")])
         print(
-            f"episode {episode}: anchor via {method}, error {np.linalg.norm(contact - scene.contact(0)) * 1000:.2f} mm"
+            f"episode {episode}: anchor via {method}, "
+            f"error {np.linalg.norm(contact - scene.contact(0)) * 1000:.2f} mm"
         )
         assert np.linalg.norm(contact - scene.contact(0)) < 0.005
         np.testing.assert_allclose(first_pose, scene.pose(0), atol=2e-4)

@@ -60,7 +60,8 @@ def test_perception_anchor_transfers_the_contact_to_new_scenes(memory_file):
         errors.append(float(np.linalg.norm(out[OBS_CONTACT_POINT][0].numpy() - scene.contact(0))))
         torch.testing.assert_close(out[OBS_TARGET_POSE][0], obs[OBS_OBJECT_POSE][0])
     print(
-        f"perception anchor error over 6 scenes: mean {np.mean(errors) * 1000:.2f} mm, max {np.max(errors) * 1000:.2f} mm"
+        f"perception anchor error over 6 scenes: mean {np.mean(errors) * 1000:.2f} mm, "
+        f"max {np.max(errors) * 1000:.2f} mm"
     )
     assert max(errors) < 0.005  # 5 mm on a 10 cm box seen at 0.6 m (about 2.5 px)
 
@@ -267,7 +268,8 @@ def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, m
 
 
 def test_fallback_warnings_are_sparse_and_counted(memory_file, caplog):
-    """Twelve episodes whose transfer falls back: a WARNING at the 1st and the 10th, with the count, not 12."""
+    """Twelve episodes whose transfer falls back: a WARNING at the 1st and the 10th, with the count, not
+    12."""
     _, obs = scene_observation(5)
     holes = dict(obs, **{"observation.top_depth": torch.zeros_like(obs["observation.top_depth"])})
     step = make_step(memory_file)

@@ -19,7 +19,8 @@ ATOL = 1e-5
 def load_io(
     path: Path = DATA / "reference_io.safetensors",
 ) -> tuple[list[dict[str, torch.Tensor]], list[torch.Tensor], dict[str, str]]:
-    """The recorded observations (as the preprocessor receives them, minus "task") and actions, and metadata."""
+    """The recorded observations (as the preprocessor receives them, minus "task") and actions, and
+    metadata."""
     with safe_open(str(path), "pt") as f:
         meta = f.metadata()
         tensors = {k: f.get_tensor(k) for k in f.keys()}  # noqa: SIM118 (safe_open has no __iter__)

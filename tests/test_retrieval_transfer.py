@@ -184,7 +184,8 @@ def test_sift_transfer_recovers_the_contact_point_in_3d():
     expected = back_project(affine @ np.append(contact_px, 1.0), tgt_depth, K)
     err = np.linalg.norm(c_tgt - expected)
     print(
-        f"SIFT+RANSAC contact transfer error: {err * 1000:.2f} mm ({np.linalg.norm(matched - affine @ np.append(contact_px, 1)):.2f} px)"
+        f"SIFT+RANSAC contact transfer error: {err * 1000:.2f} mm "
+        f"({np.linalg.norm(matched - affine @ np.append(contact_px, 1)):.2f} px)"
     )
     assert err < 0.004  # 4 mm at 0.6 m (about 2 px)
 

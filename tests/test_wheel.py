@@ -1,5 +1,6 @@
-"""The built wheel installs and trains: `python -m build` -> a fresh venv -> `pip install <wheel>` -> `pip check`
--> a 2-step `lerobot-train --policy.type=affordtraj` that finds the plugin in the wheel's install.
+"""The built wheel installs and trains: `python -m build` -> a fresh venv -> `pip install <wheel>` ->
+`pip check` -> a 2-step `lerobot-train --policy.type=affordtraj` that finds the plugin in the wheel's
+install.
 
 The fresh venv sees this environment's already-installed dependencies through a path entry (every
 site-packages entry except this project's own editable install), so pip resolves the wheel's requirements
@@ -30,7 +31,8 @@ def _run(cmd, env, cwd=None, timeout=300):
     )
     if proc.returncode != 0:
         pytest.fail(
-            f"{' '.join(map(str, cmd))} exited {proc.returncode}\n{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
+            f"{' '.join(map(str, cmd))} exited {proc.returncode}\n"
+            f"{proc.stdout[-4000:]}\n{proc.stderr[-4000:]}"
         )
     return proc
 
