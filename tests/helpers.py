@@ -40,8 +40,18 @@ def offline_env(tmp_root: Path) -> dict:
     return env
 
 
+#: Time limits of the subprocesses tests start. They guard against hangs and are not speed checks: the suite
+#: must pass on a 2-core machine that is also training (it then runs 2-4x slower than on an idle one).
+CLI_TIMEOUT_S = 2400  # a CLI run: lerobot-train, lerobot-eval, the benchmark, pip
+PROBE_TIMEOUT_S = 600  # a short `python -c` probe (an import, a --help)
+
+
 def run_cli(
-    name: str, args: list[str], tmp_root: Path, timeout: float = 600, extra_env: dict | None = None
+    name: str,
+    args: list[str],
+    tmp_root: Path,
+    timeout: float = CLI_TIMEOUT_S,
+    extra_env: dict | None = None,
 ) -> subprocess.CompletedProcess:
     """Run an installed console script (e.g. `lerobot-train`) of this venv; fail with its output."""
     proc = subprocess.run(  # noqa: PLW1510  (the exit status is checked below, with the output)

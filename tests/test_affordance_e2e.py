@@ -13,7 +13,7 @@ from safetensors import safe_open
 
 from lerobot_affordtraj.synthetic import SEG_BOX, SyntheticScene
 
-from .helpers import REPO_ID, offline_env, run_cli
+from .helpers import CLI_TIMEOUT_S, REPO_ID, offline_env, run_cli
 
 pytestmark = pytest.mark.slow  # real CLIs end to end
 
@@ -95,7 +95,7 @@ def test_checkpoint_alone_runs_retrieval_and_propagation_in_a_fresh_process(chec
         check=False,  # the exit status is asserted with the output
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=CLI_TIMEOUT_S,
         cwd=tmp_path,
     )
     assert proc.returncode == 0, proc.stderr[-4000:]

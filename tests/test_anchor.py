@@ -13,7 +13,7 @@ from lerobot_affordtraj.constants import OBS_CONTACT_POINT, OBS_EPISODE_STEP, OB
 from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep, AnchorSettings
 from lerobot_affordtraj.synthetic import SEG_BOX, SYNTHETIC_TASK
 
-from .helpers import make_step, run_step, scene_observation
+from .helpers import CLI_TIMEOUT_S, make_step, run_step, scene_observation
 
 
 def test_memory_file_round_trip(memory_file, tmp_path):
@@ -44,7 +44,7 @@ def test_build_memory_refuses_to_overwrite(camera_dataset, memory_file, tmp_path
         check=False,  # the exit status is asserted with the output
         capture_output=True,
         text=True,
-        timeout=300,
+        timeout=CLI_TIMEOUT_S,
     )
     assert proc.returncode != 0 and "--overwrite=true" in proc.stderr
 

@@ -83,7 +83,7 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
         "--eval_episodes=2",
         f"--output_dir={out}",
     ]
-    run_cli("affordtraj-benchmark", args, tmp_path, timeout=900)
+    run_cli("affordtraj-benchmark", args, tmp_path)
     records = load_records(out / "results.jsonl")
     assert [(r["task"], r["method"], r["train_seed"]) for r in records] == [
         ("PushCube-v1", "dp3", 0),
@@ -96,7 +96,7 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
         assert set(r["timings_s"]) == {"demos_s", "train_s", "eval_s"}
     assert not (stale / "half-written").exists()
     # Run again: nothing re-runs.
-    again = run_cli("affordtraj-benchmark", args, tmp_path, timeout=300)
+    again = run_cli("affordtraj-benchmark", args, tmp_path)
     assert again.stdout.count("done earlier") == 2 and len(load_records(out / "results.jsonl")) == 2
     shown = run_cli("affordtraj-benchmark", ["--report", f"--output_dir={out}"], tmp_path)
     assert "| DP3 (ours) |" in shown.stdout and (out / "benchmark.png").exists()

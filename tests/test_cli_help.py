@@ -9,6 +9,8 @@ import pytest
 
 from lerobot_affordtraj.cli.help_text import documented, parse_args_section
 
+from .helpers import PROBE_TIMEOUT_S
+
 CLIS = {
     "affordtraj-benchmark": ("benchmark", "BenchmarkConfig"),
     "affordtraj-build-memory": ("build_memory", "BuildMemoryConfig"),
@@ -63,7 +65,7 @@ def test_help_output_shows_description_and_default():
         [sys.executable, "-m", "lerobot_affordtraj.cli.quickstart", "--help"],
         capture_output=True,
         text=True,
-        timeout=120,
+        timeout=PROBE_TIMEOUT_S,
         check=False,
     ).stdout
     flat = " ".join(out.split())

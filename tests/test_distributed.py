@@ -6,7 +6,7 @@ from lerobot.policies.factory import make_pre_post_processors
 
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
-from .helpers import BIN, REPO_ID, assert_state_dict_keys_match, frame_observation, run_cli
+from .helpers import BIN, CLI_TIMEOUT_S, REPO_ID, assert_state_dict_keys_match, frame_observation, run_cli
 
 
 @pytest.mark.slow
@@ -30,7 +30,7 @@ def test_torchrun_two_processes_train_a_checkpoint_that_loads_and_acts(synthetic
             "--wandb.enable=false",
         ],
         tmp_path,
-        timeout=600,
+        timeout=CLI_TIMEOUT_S,
         extra_env={"OMP_NUM_THREADS": "1"},
     )
     log = proc.stdout + proc.stderr

@@ -10,7 +10,14 @@ from lerobot.policies.factory import make_pre_post_processors
 from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
 from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
 
-from .helpers import INFERENCE_FILES, REPO_ID, assert_state_dict_keys_match, frame_observation, run_cli
+from .helpers import (
+    CLI_TIMEOUT_S,
+    INFERENCE_FILES,
+    REPO_ID,
+    assert_state_dict_keys_match,
+    frame_observation,
+    run_cli,
+)
 
 
 def _pretrained_dir(output_dir, step=20):
@@ -32,7 +39,7 @@ def test_lerobot_train_with_no_other_flags_writes_complete_checkpoint(synthetic_
             f"--output_dir={out}",
         ],
         tmp_path,
-        timeout=900,
+        timeout=CLI_TIMEOUT_S,
     )
     assert "End of training" in proc.stdout + proc.stderr
     ckpt = _pretrained_dir(out, step=5)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from .helpers import REPO_ID, offline_env
+from .helpers import CLI_TIMEOUT_S, REPO_ID, offline_env
 
 REPO = Path(__file__).resolve().parents[1]
 OWN = (
@@ -25,7 +25,7 @@ OWN = (
 )
 
 
-def _run(cmd, env, cwd=None, timeout=300):
+def _run(cmd, env, cwd=None, timeout=CLI_TIMEOUT_S):
     proc = subprocess.run(
         [str(c) for c in cmd], env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout, check=False
     )
@@ -93,6 +93,6 @@ def test_wheel_installs_into_a_fresh_venv_and_trains(synthetic_dataset, tmp_path
             "--wandb.enable=false",
         ],
         env,
-        timeout=300,
+        timeout=CLI_TIMEOUT_S,
     )
     assert (out / "checkpoints" / "000002" / "pretrained_model" / "model.safetensors").exists()

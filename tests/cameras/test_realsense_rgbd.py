@@ -32,6 +32,7 @@ from lerobot_affordtraj.cameras.realsense_rgbd import (
     depth_to_millimetres,
 )
 
+from ..helpers import PROBE_TIMEOUT_S
 from .recording import Box, Plane, intrinsics_from_fov, look_at, write_recording
 
 pytest.importorskip("pyrealsense2")
@@ -122,7 +123,7 @@ def test_import_stays_light():
         "print(sorted(m for m in ('pyrealsense2', 'cv2', 'lerobot.cameras.realsense') if m in sys.modules))"
     )
     out = subprocess.run(
-        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=PROBE_TIMEOUT_S, check=True
     )
     assert out.stdout.strip() == "[]"
 

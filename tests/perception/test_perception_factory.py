@@ -18,6 +18,8 @@ from lerobot_affordtraj.perception import (
 from lerobot_affordtraj.perception.segmentation import TabletopSegmenter
 from lerobot_affordtraj.perception.tracking import IcpPoseTracker
 
+from ..helpers import PROBE_TIMEOUT_S
+
 
 def test_registered_types():
     assert set(SegmenterConfig.get_known_choices()) == {"tabletop", "grounding_dino_sam"}
@@ -106,4 +108,4 @@ def test_importing_the_package_loads_no_backend():
         " 'lerobot_affordtraj.perception.tracking') if m in sys.modules]\n"
         "assert not heavy, heavy\n"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=PROBE_TIMEOUT_S)

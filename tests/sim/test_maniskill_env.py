@@ -24,6 +24,8 @@ from lerobot_affordtraj.sim.maniskill.config import ManiSkillEnvConfig
 from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
 from lerobot_affordtraj.sim.maniskill.tasks.push_cube import PushCubeSolution
 
+from ..helpers import PROBE_TIMEOUT_S
+
 NUM_POINTS = 256
 
 
@@ -276,7 +278,7 @@ def test_plugin_import_stays_light():
         "heavy = [m for m in sys.modules if m.split('.')[0] in ('mani_skill', 'sapien')]; "
         "assert not heavy, heavy"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=PROBE_TIMEOUT_S)
 
 
 def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):

@@ -30,6 +30,7 @@ from lerobot_affordtraj.robots.affordtraj_a1.config_affordtraj_a1 import (
 )
 from lerobot_affordtraj.robots.safety import ActionRejectedError
 
+from ...helpers import PROBE_TIMEOUT_S
 from .a1_helpers import make_config, wait_for
 from .fake_runtime import GRIPPER, JOINTS, TCP_NAMES, FakeA1Runtime, FakeA1Server
 
@@ -142,7 +143,7 @@ def test_plugin_import_stays_light():
         "heavy = [m for m in ('grpc', 'galaxea_a1_protocol') if m in sys.modules]; "
         "assert not heavy, heavy"
     )
-    subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=PROBE_TIMEOUT_S)
 
 
 def test_use_before_connect_raises(tmp_path):
