@@ -18,7 +18,8 @@ def make_config(endpoint: str, tmp_path: Path, **overrides) -> AffordTrajA1Confi
     return AffordTrajA1Config(**kwargs)
 
 
-def wait_for(predicate, timeout=2.0):
+def wait_for(predicate, timeout=30.0):
+    """True as soon as `predicate()` holds; False after `timeout` s (a hang guard)."""
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:

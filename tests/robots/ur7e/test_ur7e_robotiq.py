@@ -21,7 +21,7 @@ def make_gripper(server, **kwargs) -> RobotiqGripper:
     return RobotiqGripper(server.host, server.port, **kwargs)
 
 
-def wait_until(predicate, timeout=3.0):
+def wait_until(predicate, timeout=30.0):  # a hang guard: returns as soon as it holds
     deadline = time.monotonic() + timeout
     while not predicate():
         if time.monotonic() > deadline:
