@@ -131,3 +131,20 @@ def test_enrich_errors_name_the_fix(enriched, tmp_path):
         enrich_dataset("local/recorded", tmp / "rec", tmp_path / "green", settings("green"))
     with pytest.raises(ValueError, match="no 'observation.images.side'"):
         enrich_dataset("local/recorded", tmp / "rec", tmp_path / "side", replace(settings(), camera="side"))
+
+
+def test_perception_settings_file_errors_name_the_file(tmp_path):
+    """--policy.rgbd_perception_path naming a missing, malformed or foreign JSON: the error names it."""
+    from lerobot_affordtraj.processors.rgbd_perception_step import load_perception_settings
+
+    with pytest.raises(FileNotFoundError, match="affordtraj_enrich.json that affordtraj-enrich wrote"):
+        load_perception_settings(tmp_path / "nowhere.json")
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    with pytest.raises(ValueError, match=f"{bad}: malformed JSON"):
+        load_perception_settings(bad)
+    foreign = tmp_path / "foreign.json"
+    for content in ({"perception": {"camera": "front", "prompt": "cube", "fov": 60}}, {"report": {}}):
+        foreign.write_text(json.dumps(content))
+        with pytest.raises(ValueError, match=f"{foreign}: its `perception` block is not the settings"):
+            load_perception_settings(foreign)
