@@ -100,3 +100,24 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
     assert again.stdout.count("done earlier") == 2 and len(load_records(out / "results.jsonl")) == 2
     shown = run_cli("affordtraj-benchmark", ["--report", f"--output_dir={out}"], tmp_path)
     assert "| DP3 (ours) |" in shown.stdout and (out / "benchmark.png").exists()
+
+
+def test_a_cell_interrupted_in_its_evaluation_keeps_its_finished_training(tmp_path):
+    """`finished_training`: a cell whose training ended (log + last checkpoint with the same settings) is
+    only evaluated again; a different step count, seed or an unfinished log means a fresh start."""
+    import json
+
+    from lerobot_affordtraj.benchmark import finished_training
+
+    cell = tmp_path / "seed0"
+    ckpt = cell / "train" / "checkpoints" / "last" / "pretrained_model"
+    ckpt.mkdir(parents=True)
+    (ckpt / "train_config.json").write_text(json.dumps({"steps": 2400, "seed": 0, "batch_size": 32}))
+    bar = "Training: 100%|##########| 2400/2400 [2:23:45<00:00,  3.59s/step]"
+    (cell / "train.log").write_text(f"step:2K loss:0.06\n{bar}\nINFO ot_train.py:770 End of training\n")
+    assert finished_training(cell, 2400, 0, 32) == 2 * 3600 + 23 * 60 + 45
+    assert finished_training(cell, 1200, 0, 32) is None
+    assert finished_training(cell, 2400, 1, 32) is None
+    (cell / "train.log").write_text(f"{bar.replace('2400/2400', '1200/2400')}\n")
+    assert finished_training(cell, 2400, 0, 32) is None
+    assert finished_training(tmp_path / "missing", 2400, 0, 32) is None

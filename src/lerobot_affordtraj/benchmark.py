@@ -379,24 +379,67 @@ def eval_command(
     ]
 
 
+_BAR_ELAPSED = re.compile(r"(\d+)/(\d+) \[(?:(\d+):)?(\d+):(\d+)<")
+
+
+def finished_training(cell_dir: Path, steps: int, seed: int, batch_size: int) -> float | None:
+    """Seconds a cell's finished training took, when `cell_dir` holds one for these settings; else None.
+
+    Finished: `train.log` says "End of training" and the last checkpoint's `train_config.json` has these
+    steps, seed and batch size. The time is the training bar's final elapsed time (the log's last bar state).
+    """
+    config = cell_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    log_path = cell_dir / "train.log"
+    if not (config.exists() and log_path.exists()):
+        return None
+    log = log_path.read_text(errors="replace")
+    try:
+        cfg = json.loads(config.read_text())
+    except json.JSONDecodeError:
+        return None
+    if "End of training" not in log or (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size")) != (
+        steps,
+        seed,
+        batch_size,
+    ):
+        return None
+    done = [m for m in _BAR_ELAPSED.finditer(log) if m.group(1) == m.group(2) == str(steps)]
+    if not done:
+        return None
+    h, m, sec = (int(g or 0) for g in done[-1].groups()[2:])
+    return float(3600 * h + 60 * m + sec)
+
+
 def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, output_dir: Path) -> dict:
-    """Train and evaluate one cell from scratch; return its record (not yet written)."""
+    """Train and evaluate one cell; return its record (not yet written).
+
+    A cell interrupted during its evaluation keeps its finished training (`finished_training`) and only
+    evaluates again (the record says `training_reused`); any other interrupted cell restarts from scratch.
+    """
     values = resolve(task, settings)
     cell_dir = output_dir / "cells" / task_name(task) / method / f"seed{seed}"
-    if cell_dir.exists():
+    timings = {}
+    reused = finished_training(cell_dir, values["steps"], seed, settings.batch_size)
+    if reused is not None:
+        logger.warning("%s: reusing its finished training; only the evaluation runs again", cell_dir)
+        shutil.rmtree(cell_dir / "eval", ignore_errors=True)
+    elif cell_dir.exists():
         logger.warning("removing %s (an interrupted cell); it restarts from scratch", cell_dir)
         shutil.rmtree(cell_dir)
-    cell_dir.mkdir(parents=True)
-    timings = {}
+    cell_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     data, memory_path, meta = ensure_demos(task, output_dir / "demos", values["num_demos"])
     timings["demos_s"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
     train_dir = cell_dir / "train"
-    cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
-    log = run_logged(cmd, cell_dir / "train.log", env={**os.environ, ENV_VAR: "1"}, echo=False)
-    timings["train_s"] = time.perf_counter() - t0
+    if reused is None:
+        cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
+        log = run_logged(cmd, cell_dir / "train.log", env={**os.environ, ENV_VAR: "1"}, echo=False)
+        timings["train_s"] = time.perf_counter() - t0
+    else:
+        log = (cell_dir / "train.log").read_text(errors="replace")
+        timings["train_s"] = reused
     losses = parse_losses(log, log_freq=50)
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
 
@@ -428,6 +471,7 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
         "final_loss": losses[-1][1] if losses else None,
         "loss_curve": losses[:: max(len(losses) // 50, 1)],
         "timings_s": timings,
+        "training_reused": reused is not None,  # trained earlier, evaluated after an interruption
         "git_commit": git_commit(),
         "settings": asdict(settings),
         # frames whose cloud came out empty and reused the previous one (ManiSkillEnv warns on each)
