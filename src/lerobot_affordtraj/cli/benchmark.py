@@ -7,7 +7,8 @@
 Each cell (task, method, training seed) generates or reuses the task's demos (the paper's counts: 30,
 50 for Peg and Plug; shared by all methods), builds the memory, runs the real `lerobot-train` and
 `lerobot-eval`, and appends one record to `--results`. Finished cells are skipped; an interrupted one
-restarts from scratch. `--report` renders `benchmark.md` and `benchmark.png` from the records.
+restarts from scratch, or only evaluates again when its training had finished. `--report` renders
+`benchmark.md` and `benchmark.png` from the records.
 See `lerobot_affordtraj.benchmark` for the protocol constants (seed ranges, steps, episodes).
 """
 
