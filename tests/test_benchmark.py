@@ -3,6 +3,7 @@ real `lerobot-train` / `lerobot-eval`), resumed without re-running and restartin
 
 import json
 import math
+import shutil
 
 import pytest
 
@@ -65,14 +66,36 @@ def test_a_torn_last_line_is_skipped(tmp_path, caplog):
     assert load_records(tmp_path / "missing.jsonl") == []
 
 
+def _kill_when_checkpointed(proc, cell, timeout_s):
+    """Kill `proc` (the benchmark and its `lerobot-train`) once the cell's first checkpoint is saved."""
+    import os
+    import signal
+    import time
+
+    last = cell / "train" / "checkpoints" / "last" / "training_state" / "training_step.json"
+    deadline = time.monotonic() + timeout_s
+    while not last.exists():
+        if proc.poll() is not None or time.monotonic() > deadline:
+            os.killpg(proc.pid, signal.SIGKILL)
+            pytest.fail(f"the benchmark ended or hung before {last} was saved:\n{proc.stdout.read()[-4000:]}")
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
 @pytest.mark.slow
 def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
+    """Two cells; the `full` one is killed after its first checkpoint and resumes from it; one of its
+    evaluation chunks is lost and only that one runs again; a third run re-runs nothing."""
     pytest.importorskip("mani_skill")
-    from .helpers import run_cli
+    import subprocess
+
+    from .helpers import BIN, CLI_TIMEOUT_S, offline_env, run_cli
 
     out = tmp_path / "bench"
-    # An interrupted earlier run of the `full` cell: its directory exists without a record.
-    stale = out / "cells" / "pushcube" / "full" / "seed0" / "train"
+    full = out / "cells" / "pushcube" / "full" / "seed0"
+    # An interrupted earlier run of the `full` cell without a checkpoint: its directory is removed.
+    stale = full / "train"
     stale.mkdir(parents=True)
     (stale / "half-written").write_text("x")
     args = [
@@ -80,10 +103,24 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
         "--methods=dp3,full",
         "--num_demos=2",
         "--steps=20",
+        "--checkpoint_every=5",
         "--eval_episodes=2",
+        "--eval_chunk=1",
         f"--output_dir={out}",
     ]
-    run_cli("affordtraj-benchmark", args, tmp_path)
+    proc = subprocess.Popen(  # the first run, killed once the `full` cell has saved a checkpoint
+        [str(BIN / "affordtraj-benchmark"), *args],
+        env=offline_env(tmp_path),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        start_new_session=True,
+    )
+    _kill_when_checkpointed(proc, full, CLI_TIMEOUT_S)
+    assert not (stale / "half-written").exists()
+    assert [r["method"] for r in load_records(out / "results.jsonl")] == ["dp3"]
+
+    run_cli("affordtraj-benchmark", args, tmp_path)  # dp3: done earlier; full: resumes
     records = load_records(out / "results.jsonl")
     assert [(r["task"], r["method"], r["train_seed"]) for r in records] == [
         ("PushCube-v1", "dp3", 0),
@@ -93,31 +130,92 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
         assert r["episodes"] == 2 and r["steps"] == 20 and r["num_demos"] == 2 and r["demo_seeds"] == [0, 1]
         assert sorted(r["per_seed"]) == ["200000", "200001"] and len(r["wilson95"]) == 2
         assert r["policy_config"]["conditioning"] == r["method"] and r["git_commit"]
-        assert set(r["timings_s"]) == {"demos_s", "train_s", "eval_s"}
-    assert not (stale / "half-written").exists()
-    # Run again: nothing re-runs.
-    again = run_cli("affordtraj-benchmark", args, tmp_path)
-    assert again.stdout.count("done earlier") == 2 and len(load_records(out / "results.jsonl")) == 2
+        assert set(r["timings_s"]) == {"demos_s", "train_s", "eval_s"} and r["timings_s"]["train_s"] > 0
+    assert records[0]["training_resumed_from"] == 0 and 0 < records[1]["training_resumed_from"] < 20
+    assert sorted(p.name for p in (full / "train" / "checkpoints").iterdir()) == ["000020", "last"]
+    assert sorted(p.name for p in (full / "eval").iterdir() if p.is_dir()) == [
+        "seeds_200000-200000",
+        "seeds_200001-200001",
+    ]
+
+    # The `full` cell's record and its second evaluation chunk are lost: only that chunk runs again.
+    results = out / "results.jsonl"
+    results.write_text(results.read_text().splitlines(keepends=True)[0])
+    first_success = records[1]["per_seed"]["200000"]
+    shutil.rmtree(full / "eval" / "seeds_200001-200001")
+    run_cli("affordtraj-benchmark", args, tmp_path)
+    again = load_records(results)[1]
+    assert again["training_resumed_from"] == 20 and again["eval_chunks_reused"] == 1
+    assert again["per_seed"]["200000"] == first_success
+
+    rerun = run_cli("affordtraj-benchmark", args, tmp_path)  # nothing re-runs
+    assert rerun.stdout.count("done earlier") == 2 and len(load_records(results)) == 2
     shown = run_cli("affordtraj-benchmark", ["--report", f"--output_dir={out}"], tmp_path)
     assert "| DP3 (ours) |" in shown.stdout and (out / "benchmark.png").exists()
 
 
-def test_a_cell_interrupted_in_its_evaluation_keeps_its_finished_training(tmp_path):
-    """`finished_training`: a cell whose training ended (log + last checkpoint with the same settings) is
-    only evaluated again; a different step count, seed or an unfinished log means a fresh start."""
-    import json
+def _checkpoint(cell, step, steps=2400, seed=0, batch_size=32):
+    ckpts = cell / "train" / "checkpoints"
+    (ckpts / f"{step:06d}" / "pretrained_model").mkdir(parents=True)
+    (ckpts / f"{step:06d}" / "training_state").mkdir()
+    cfg = {"steps": steps, "seed": seed, "batch_size": batch_size}
+    (ckpts / f"{step:06d}" / "pretrained_model" / "train_config.json").write_text(json.dumps(cfg))
+    (ckpts / f"{step:06d}" / "training_state" / "training_step.json").write_text(json.dumps({"step": step}))
+    (ckpts / "last").unlink(missing_ok=True)
+    (ckpts / "last").symlink_to(f"{step:06d}")
+    return ckpts / f"{step:06d}" / "training_state" / "training_step.json"
 
-    from lerobot_affordtraj.benchmark import finished_training
+
+def test_an_interrupted_cell_resumes_from_its_latest_checkpoint(tmp_path):
+    """`saved_training_step` reads `checkpoints/last` (other settings: start afresh); `training_seconds` sums
+    each run up to the checkpoint the next resumed from; `parse_losses` continues a resumed log at its step;
+    `prune_checkpoints` keeps the final one."""
+    import os
+
+    from lerobot_affordtraj.benchmark import (
+        RESUME_MARK,
+        TRAIN_RUNS_FILE,
+        parse_losses,
+        prune_checkpoints,
+        saved_training_step,
+        training_seconds,
+    )
 
     cell = tmp_path / "seed0"
-    ckpt = cell / "train" / "checkpoints" / "last" / "pretrained_model"
-    ckpt.mkdir(parents=True)
-    (ckpt / "train_config.json").write_text(json.dumps({"steps": 2400, "seed": 0, "batch_size": 32}))
+    assert saved_training_step(cell, 2400, 0, 32) == 0
+    _checkpoint(cell, 400)
+    assert saved_training_step(cell, 2400, 0, 32) == 400
+    assert saved_training_step(cell, 1200, 0, 32) == 0  # other steps, seed or batch: not this cell's
+    assert saved_training_step(cell, 2400, 1, 32) == 0 and saved_training_step(cell, 2400, 0, 64) == 0
+    _checkpoint(cell, 800)
+    at_2400 = _checkpoint(cell, 2400)
+    assert saved_training_step(cell, 2400, 0, 32) == 2400
+    # Two runs: the first from t=1000 saved step 800 at t=1500 (and died later), the second from t=2000
+    # ended at t=2600 with the final checkpoint.
+    runs = [{"from_step": 0, "start": 1000.0, "end": 1500.0}, {"from_step": 800, "start": 2000.0}]
+    (cell / TRAIN_RUNS_FILE).write_text(json.dumps(runs))
+    os.utime(at_2400, (2600, 2600))
+    assert training_seconds(cell, 2400) == 500 + 600
+    prune_checkpoints(cell, 2400)
+    kept = sorted(p.name for p in (cell / "train" / "checkpoints").iterdir())
+    assert kept == ["002400", "last"] and saved_training_step(cell, 2400, 0, 32) == 2400
+
+    def line(loss):
+        return f"INFO ot_train.py:641 step:1K smpl:1K loss:{loss} grdn:1.0\n"
+
+    log = line(1.0) + line(0.9) + line(0.8) + f"{RESUME_MARK}100\n" + line(0.7) + line(0.6)
+    assert parse_losses(log, log_freq=50) == [(50, 1.0), (100, 0.9), (150, 0.7), (200, 0.6)]
+
+
+def test_a_cell_trained_before_runs_were_recorded_times_its_bar(tmp_path):
+    """A training from before `TRAIN_RUNS_FILE`: its time is the training bar's final elapsed time."""
+    from lerobot_affordtraj.benchmark import saved_training_step, training_seconds
+
+    cell = tmp_path / "seed0"
+    _checkpoint(cell, 2400)
     bar = "Training: 100%|##########| 2400/2400 [2:23:45<00:00,  3.59s/step]"
     (cell / "train.log").write_text(f"step:2K loss:0.06\n{bar}\nINFO ot_train.py:770 End of training\n")
-    assert finished_training(cell, 2400, 0, 32) == 2 * 3600 + 23 * 60 + 45
-    assert finished_training(cell, 1200, 0, 32) is None
-    assert finished_training(cell, 2400, 1, 32) is None
+    assert saved_training_step(cell, 2400, 0, 32) == 2400
+    assert training_seconds(cell, 2400) == 2 * 3600 + 23 * 60 + 45
     (cell / "train.log").write_text(f"{bar.replace('2400/2400', '1200/2400')}\n")
-    assert finished_training(cell, 2400, 0, 32) is None
-    assert finished_training(tmp_path / "missing", 2400, 0, 32) is None
+    assert training_seconds(cell, 2400) is None

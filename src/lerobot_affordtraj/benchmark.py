@@ -4,7 +4,9 @@
 A cell's record holds everything needed to trust and repeat it: successes per evaluation seed, the Wilson
 interval, steps, wall times, the git commit, the benchmark settings and the trained policy's config.
 Records are appended to one JSON-lines file; a cell whose key (`cell_key`) is already there is never run
-again, and a cell that was interrupted (its directory exists without a record) is deleted and restarted.
+again. A cell that was interrupted (its directory exists without a record) resumes: its training from the
+latest checkpoint (`lerobot-train --resume`, saved every `checkpoint_every` steps), its evaluation from the
+first unfinished chunk of `eval_chunk` episodes.
 Demos are generated once per task (`<output_dir>/demos/<task>`) and shared by every method and seed.
 
 Methods are `AffordTrajConfig.conditioning` values (`configuration_affordtraj.CONDITIONING_MODES`).
@@ -18,7 +20,7 @@ import shutil
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -81,6 +83,8 @@ FINAL_EVAL_SEED = 200_000
 #: What `ManiSkillEnv` logs for a frame that reused the previous cloud (counted per cell).
 EMPTY_CLOUD_WARNING = "Reusing the previous frame's cloud"
 VALIDATION_SEED = 150_000
+#: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
+RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
 
 
 @dataclass
@@ -98,6 +102,11 @@ class BenchmarkSettings:
         num_workers: Data-loader workers (0 on a 2-core machine).
         eval_batch_size: `lerobot-eval --eval.batch_size` (parallel envs).
         anchor_mode: "perception" (RGB-D retrieval and transfer at evaluation) or "privileged".
+        checkpoint_every: Training saves a checkpoint every this many steps, so an interrupted cell loses
+            at most this much training (intermediate checkpoints are deleted once the training ends).
+        eval_chunk: Evaluation episodes per `lerobot-eval` run; an interrupted cell re-runs only its
+            unfinished chunk. Episode i still uses the env seed eval_seed + i (each chunk starts LeRobot's
+            `--seed` at its first episode's seed, which also seeds the policy's noise for that chunk).
     """
 
     num_demos: int | None = None
@@ -109,6 +118,8 @@ class BenchmarkSettings:
     num_workers: int = 0
     eval_batch_size: int = 1
     anchor_mode: str = "perception"
+    checkpoint_every: int = 400
+    eval_chunk: int = 10
 
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
@@ -154,8 +165,16 @@ def parse_losses(log: str, log_freq: int | None = None) -> list[tuple[int, float
     """(step, loss) pairs from lerobot-train's log lines ("step:1K smpl:64K ... loss:0.123 ...").
 
     LeRobot rounds big step numbers ("1K" for 1000..1099); with `log_freq` the steps are taken as
-    log_freq * (i + 1) instead.
+    log_freq * (i + 1) instead, counted from each `RESUME_MARK` line's step in a resumed training's log (the
+    lines a run logged past the checkpoint the next run resumed from are dropped).
     """
+    if log_freq and RESUME_MARK in log:  # a resumed training's log: each run continues at its step
+        curve: list[tuple[int, float]] = []
+        for i, part in enumerate(log.split(RESUME_MARK)):
+            start = int(re.match(r"\d+", part).group()) if i else 0
+            curve = [(s, v) for s, v in curve if s <= start]
+            curve += [(start + s, v) for s, v in parse_losses(part, log_freq)]
+        return curve
     scale = {"": 1, "K": 1e3, "M": 1e6, "B": 1e9}
     pairs = re.findall(r"step:([\d.]+)([KMB]?) .*? loss:([\d.eE+-]+)", log)
     if log_freq:
@@ -209,7 +228,9 @@ def _bar_name(line: str) -> str | None:
     return line[: m.start()].rsplit(":", 1)[0].strip()
 
 
-def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True) -> str:
+def run_logged(
+    cmd: list[str], log_path: Path, env: dict | None = None, echo: bool = True, append: bool = False
+) -> str:
     """Run a CLI, streaming its output to `log_path` (and the terminal); raise with the tail on failure.
 
     The CLI's tqdm bars (LeRobot's training and rollout bars) write to a pipe here: they are throttled through
@@ -217,7 +238,8 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
     within one line collapse to its last state (`collapse_progress`), and lines that are only a bar's redraw
     (nested bars such as LeRobot's rollout bar redraw at every step through `set_postfix`, a line below the
     outer bar) are written once per `LOG_INTERVAL_S` per bar, plus each bar's last state at the end. So a log
-    holds every message of the CLI and a bar state every 30 s, not one line per update.
+    holds every message of the CLI and a bar state every 30 s, not one line per update. `append` adds to an
+    existing log (a resumed training); the returned text is this run's output only.
     """
     env = dict(os.environ if env is None else env)
     env.setdefault("TQDM_MININTERVAL", str(LOG_INTERVAL_S))
@@ -234,8 +256,9 @@ def run_logged(cmd: list[str], log_path: Path, env: dict | None = None, echo: bo
             sys.stdout.write(line + "\n")
             sys.stdout.flush()
 
+    # line-buffered: `tail -f` shows progress as it comes
     with (
-        open(log_path, "w", buffering=1) as log,  # line-buffered: `tail -f` shows progress as it comes
+        open(log_path, "a" if append else "w", buffering=1) as log,
         subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env) as proc,
     ):
         for raw in proc.stdout:  # bytes, split on "\n" only: "\r" redraws stay within their line
@@ -348,7 +371,7 @@ def train_command(
         f"--batch_size={settings.batch_size}",
         f"--num_workers={settings.num_workers}",
         f"--seed={seed}",
-        f"--save_freq={steps}",
+        f"--save_freq={min(settings.checkpoint_every, steps)}",
         "--log_freq=50",
         f"--output_dir={train_dir}",
         f"--policy.affordance_memory_path={memory_path}",
@@ -380,29 +403,33 @@ def eval_command(
 
 
 _BAR_ELAPSED = re.compile(r"(\d+)/(\d+) \[(?:(\d+):)?(\d+):(\d+)<")
+#: In a cell's directory: each training run (the first and every resume): its first step, when it started
+#: and (once a later run resumed) the time of the checkpoint that run resumed from.
+TRAIN_RUNS_FILE = "train_runs.json"
+#: In each evaluation chunk's directory: the wall seconds of its `lerobot-eval` run.
+CHUNK_SECONDS_FILE = "wall_seconds.txt"
 
 
-def finished_training(cell_dir: Path, steps: int, seed: int, batch_size: int) -> float | None:
-    """Seconds a cell's finished training took, when `cell_dir` holds one for these settings; else None.
+def saved_training_step(cell_dir: Path, steps: int, seed: int, batch_size: int) -> int:
+    """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
+    none or its `train_config.json` has other steps, seed or batch size (then the cell starts afresh).
 
-    Finished: `train.log` says "End of training" and the last checkpoint's `train_config.json` has these
-    steps, seed and batch size. The time is the training bar's final elapsed time (the log's last bar state).
+    LeRobot points `checkpoints/last` at a checkpoint only after writing it whole, so the step it names was
+    saved completely, with its optimizer, scheduler and RNG state.
     """
-    config = cell_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
-    log_path = cell_dir / "train.log"
-    if not (config.exists() and log_path.exists()):
-        return None
-    log = log_path.read_text(errors="replace")
+    last = cell_dir / "train" / "checkpoints" / "last"
     try:
-        cfg = json.loads(config.read_text())
-    except json.JSONDecodeError:
-        return None
-    if "End of training" not in log or (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size")) != (
-        steps,
-        seed,
-        batch_size,
-    ):
-        return None
+        cfg = json.loads((last / "pretrained_model" / "train_config.json").read_text())
+        step = int(json.loads((last / "training_state" / "training_step.json").read_text())["step"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return 0
+    if (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size")) != (steps, seed, batch_size):
+        return 0
+    return min(step, steps)
+
+
+def _bar_seconds(log: str, steps: int) -> float | None:
+    """The training bar's final elapsed time in a `train.log` of one uninterrupted run, else None."""
     done = [m for m in _BAR_ELAPSED.finditer(log) if m.group(1) == m.group(2) == str(steps)]
     if not done:
         return None
@@ -410,49 +437,155 @@ def finished_training(cell_dir: Path, steps: int, seed: int, batch_size: int) ->
     return float(3600 * h + 60 * m + sec)
 
 
+def training_seconds(cell_dir: Path, steps: int) -> float | None:
+    """Wall time of a cell's finished training, summed over its runs (`TRAIN_RUNS_FILE`): each run from its
+    start to the checkpoint the next run resumed from (what it did after that checkpoint is lost and not
+    counted), the last one to its final checkpoint. Cells trained before that file existed: the training
+    bar's elapsed time."""
+    runs_path = cell_dir / TRAIN_RUNS_FILE
+    if not runs_path.exists():
+        log = cell_dir / "train.log"
+        return _bar_seconds(log.read_text(errors="replace"), steps) if log.exists() else None
+    runs = json.loads(runs_path.read_text())
+    final = cell_dir / "train" / "checkpoints" / f"{steps:06d}" / "training_state" / "training_step.json"
+    if "end" not in runs[-1]:
+        if not final.exists():
+            return None
+        runs[-1]["end"] = final.stat().st_mtime
+    return sum(r["end"] - r["start"] for r in runs)
+
+
+def prune_checkpoints(cell_dir: Path, steps: int) -> None:
+    """Delete a finished training's intermediate checkpoints (the final one, `last`, stays)."""
+    for ckpt in (cell_dir / "train" / "checkpoints").glob("[0-9]*"):
+        if ckpt.name != f"{steps:06d}":
+            shutil.rmtree(ckpt)
+
+
+def train_cell(
+    cell_dir: Path, cmd: list[str], steps: int, seed: int, batch_size: int
+) -> tuple[str, float | None, int]:
+    """Run, resume or reuse one cell's training; return (this and earlier runs' log text, training
+    seconds, the step it resumed from: 0 for a fresh start, `steps` when it had finished)."""
+    saved = saved_training_step(cell_dir, steps, seed, batch_size)
+    log_path = cell_dir / "train.log"
+    if saved == steps:
+        logger.warning("%s: reusing its finished training", cell_dir)
+    else:
+        if saved == 0:
+            if cell_dir.exists():
+                logger.warning(
+                    "removing %s (an interrupted cell without a checkpoint); it starts afresh", cell_dir
+                )
+                shutil.rmtree(cell_dir)
+            cell_dir.mkdir(parents=True)
+        else:
+            logger.warning("%s: resuming its training from step %d of %d", cell_dir, saved, steps)
+            config = cell_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+            cmd = [cmd[0], f"--config_path={config}", "--resume=true"]
+            shutil.rmtree(cell_dir / "eval", ignore_errors=True)  # not this training's
+            for ckpt in (cell_dir / "train" / "checkpoints").glob("[0-9]*"):
+                if int(ckpt.name) > saved:  # being written when the run died
+                    shutil.rmtree(ckpt)
+        runs_path = cell_dir / TRAIN_RUNS_FILE
+        runs = json.loads(runs_path.read_text()) if saved and runs_path.exists() else []
+        if runs:  # the run that died counts up to the checkpoint this one resumes from
+            state = cell_dir / "train" / "checkpoints" / "last" / "training_state" / "training_step.json"
+            runs[-1]["end"] = state.stat().st_mtime
+        runs.append({"from_step": saved, "start": time.time()})
+        runs_path.write_text(json.dumps(runs))
+        if saved:
+            with open(log_path, "a") as log:
+                log.write(f"{RESUME_MARK}{saved}\n")
+        run_logged(cmd, log_path, env={**os.environ, ENV_VAR: "1"}, echo=False, append=saved > 0)
+        prune_checkpoints(cell_dir, steps)
+    seconds = training_seconds(cell_dir, steps)
+    if seconds is None:
+        raise RuntimeError(f"{cell_dir}: its training ended without a checkpoint at step {steps}")
+    return log_path.read_text(errors="replace"), seconds, saved
+
+
+def _chunk_successes(info_path: Path, episodes: int) -> list[bool] | None:
+    """The per-episode successes in a chunk's `eval_info.json`, or None when it is missing or incomplete."""
+    try:
+        info = json.loads(info_path.read_text())
+        found = [bool(s) for t in info["per_task"] for s in t["metrics"]["successes"]]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return found if len(found) == episodes else None
+
+
+def evaluate_cell(
+    eval_dir: Path, task: str, method: str, checkpoint: Path, episodes: int, settings: BenchmarkSettings
+) -> tuple[list[bool], str, int, float]:
+    """Evaluate a cell in chunks of `settings.eval_chunk` episodes, each a `lerobot-eval` run into
+    `eval_dir/seeds_<first>-<last>` (its log beside it); a chunk finished earlier is kept.
+
+    Returns (success of each episode, in seed order; the chunks' logs; how many chunks were kept; the
+    chunks' `lerobot-eval` wall seconds, kept ones included).
+    """
+    eval_dir.mkdir(parents=True, exist_ok=True)
+    chunks = []
+    for first in range(0, episodes, settings.eval_chunk):
+        n = min(settings.eval_chunk, episodes - first)
+        chunks.append(
+            (
+                settings.eval_seed + first,
+                n,
+                f"seeds_{settings.eval_seed + first}-{settings.eval_seed + first + n - 1}",
+            )
+        )
+    wanted = {name for *_, name in chunks} | {f"{name}.log" for *_, name in chunks}
+    for entry in eval_dir.iterdir():  # an earlier layout or other chunking: not this evaluation's
+        if entry.name not in wanted:
+            shutil.rmtree(entry) if entry.is_dir() else entry.unlink()
+    successes, logs, kept, seconds = [], [], 0, 0.0
+    for first_seed, n, name in chunks:
+        out, log_path = eval_dir / name, eval_dir / f"{name}.log"
+        found = _chunk_successes(out / "eval_info.json", n)
+        if found is None:
+            shutil.rmtree(out, ignore_errors=True)
+            chunk_settings = replace(settings, eval_seed=first_seed)
+            t0 = time.perf_counter()
+            run_logged(eval_command(task, method, checkpoint, n, chunk_settings, out), log_path, echo=False)
+            found = _chunk_successes(out / "eval_info.json", n)
+            if found is None:
+                raise RuntimeError(f"lerobot-eval wrote no {n} episode results to {out}/eval_info.json")
+            (out / CHUNK_SECONDS_FILE).write_text(f"{time.perf_counter() - t0:.1f}\n")
+        else:
+            kept += 1
+        successes += found
+        seconds += (
+            float((out / CHUNK_SECONDS_FILE).read_text()) if (out / CHUNK_SECONDS_FILE).exists() else 0.0
+        )
+        logs.append(log_path.read_text(errors="replace") if log_path.exists() else "")
+    return successes, "".join(logs), kept, seconds
+
+
 def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, output_dir: Path) -> dict:
     """Train and evaluate one cell; return its record (not yet written).
 
-    A cell interrupted during its evaluation keeps its finished training (`finished_training`) and only
-    evaluates again (the record says `training_reused`); any other interrupted cell restarts from scratch.
+    An interrupted cell resumes (`train_cell`, `evaluate_cell`); the record says from which training step
+    (`training_resumed_from`: 0 = trained in one run) and how many evaluation chunks were reused.
     """
     values = resolve(task, settings)
     cell_dir = output_dir / "cells" / task_name(task) / method / f"seed{seed}"
     timings = {}
-    reused = finished_training(cell_dir, values["steps"], seed, settings.batch_size)
-    if reused is not None:
-        logger.warning("%s: reusing its finished training; only the evaluation runs again", cell_dir)
-        shutil.rmtree(cell_dir / "eval", ignore_errors=True)
-    elif cell_dir.exists():
-        logger.warning("removing %s (an interrupted cell); it restarts from scratch", cell_dir)
-        shutil.rmtree(cell_dir)
-    cell_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     data, memory_path, meta = ensure_demos(task, output_dir / "demos", values["num_demos"])
     timings["demos_s"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     train_dir = cell_dir / "train"
-    if reused is None:
-        cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
-        log = run_logged(cmd, cell_dir / "train.log", env={**os.environ, ENV_VAR: "1"}, echo=False)
-        timings["train_s"] = time.perf_counter() - t0
-    else:
-        log = (cell_dir / "train.log").read_text(errors="replace")
-        timings["train_s"] = reused
+    cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
+    log, timings["train_s"], resumed_from = train_cell(
+        cell_dir, cmd, values["steps"], seed, settings.batch_size
+    )
     losses = parse_losses(log, log_freq=50)
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
 
-    t0 = time.perf_counter()
-    eval_dir = cell_dir / "eval"
-    eval_log = run_logged(
-        eval_command(task, method, checkpoint, values["eval_episodes"], settings, eval_dir),
-        cell_dir / "eval.log",
-        echo=False,
+    successes, eval_log, chunks_reused, timings["eval_s"] = evaluate_cell(
+        cell_dir / "eval", task, method, checkpoint, values["eval_episodes"], settings
     )
-    timings["eval_s"] = time.perf_counter() - t0
-    info = json.loads((eval_dir / "eval_info.json").read_text())
-    successes = [bool(s) for t in info["per_task"] for s in t["metrics"]["successes"]]
     k, n = sum(successes), len(successes)
     overlap = set(range(settings.eval_seed, settings.eval_seed + n)) & set(
         meta["demo_seeds"] + meta["failed_seeds"]
@@ -471,7 +604,10 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
         "final_loss": losses[-1][1] if losses else None,
         "loss_curve": losses[:: max(len(losses) // 50, 1)],
         "timings_s": timings,
-        "training_reused": reused is not None,  # trained earlier, evaluated after an interruption
+        # interrupted earlier: the training step it resumed from (`steps`: only evaluated again), and how
+        # many evaluation chunks of `eval_chunk` episodes were kept
+        "training_resumed_from": resumed_from,
+        "eval_chunks_reused": chunks_reused,
         "git_commit": git_commit(),
         "settings": asdict(settings),
         # frames whose cloud came out empty and reused the previous one (ManiSkillEnv warns on each)

@@ -7,7 +7,8 @@
 Each cell (task, method, training seed) generates or reuses the task's demos (the paper's counts: 30,
 50 for Peg and Plug; shared by all methods), builds the memory, runs the real `lerobot-train` and
 `lerobot-eval`, and appends one record to `--results`. Finished cells are skipped; an interrupted one
-restarts from scratch, or only evaluates again when its training had finished. `--report` renders
+resumes its training from the latest checkpoint (every `--checkpoint_every` steps) and its evaluation from
+the first unfinished chunk of `--eval_chunk` episodes. `--report` renders
 `benchmark.md` and `benchmark.png` from the records.
 See `lerobot_affordtraj.benchmark` for the protocol constants (seed ranges, steps, episodes).
 """
@@ -27,7 +28,8 @@ from .help_text import documented
 @dataclass
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
-    batch_size, num_workers, eval_batch_size, anchor_mode) and which cells, where, and the report.
+    batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk) and which cells,
+    where, and the report.
 
     Args:
         tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,
