@@ -140,17 +140,32 @@ def test_bad_poses_are_refused(memory_file, pose, match):
         run_step(step, obs)
 
 
-def test_empty_mask_unknown_task_and_missing_keys(memory_file):
+def test_an_occluded_object_falls_back_to_the_medoid_contact_or_raises(memory_file, caplog):
+    """No pixel of the object at the episode start (occluded): nothing to retrieve with, so the task's
+    medoid demo's contact, one fallback event logged; with transfer_fallback="error" a clear error."""
+    from lerobot_affordtraj.affordance.anchor import medoid_entry
+    from lerobot_affordtraj.progress import ANCHOR_FALLBACK_EVENT
+
+    _, obs = scene_observation(1)
+    empty = dict(
+        obs, **{"observation.top_segmentation": torch.zeros_like(obs["observation.top_segmentation"])}
+    )
+    step = make_step(memory_file)
+    with caplog.at_level(logging.INFO):
+        out = run_step(step, empty)
+    anchor = step.anchors[0]
+    assert anchor.method == "medoid" and anchor.entry == medoid_entry(step.memory, SYNTHETIC_TASK)
+    assert "occluded" in anchor.fallback_reason and f"{ANCHOR_FALLBACK_EVENT} medoid" in caplog.text
+    assert torch.isfinite(out[OBS_CONTACT_POINT]).all()
+    with pytest.raises(ValueError, match="empty object mask.*occluded or out of view"):
+        run_step(make_step(memory_file, transfer_fallback="error"), empty)
+
+
+def test_unknown_task_and_missing_keys(memory_file):
     step = make_step(memory_file)
     _, obs = scene_observation(1)
     with pytest.raises(ValueError, match="Task 'pour water' has no entry.*known tasks"):
         run_step(step, obs, task="pour water")
-    step.reset()
-    empty = dict(
-        obs, **{"observation.top_segmentation": torch.zeros_like(obs["observation.top_segmentation"])}
-    )
-    with pytest.raises(ValueError, match="empty object mask"):
-        run_step(step, empty)
     step.reset()
     with pytest.raises(ValueError, match="observation.top_depth"):
         run_step(step, {k: v for k, v in obs.items() if k != "observation.top_depth"})
@@ -269,7 +284,9 @@ def test_build_memory_refuses_bad_episode_selections(camera_dataset, episodes, m
 
 def test_fallback_warnings_are_sparse_and_counted(memory_file, caplog):
     """Twelve episodes whose transfer falls back: a WARNING at the 1st and the 10th, with the count, not
-    12."""
+    12; each fallback is one event line the evaluation summaries count (INFO for the others)."""
+    from lerobot_affordtraj.benchmark import eval_events
+
     _, obs = scene_observation(5)
     holes = dict(obs, **{"observation.top_depth": torch.zeros_like(obs["observation.top_depth"])})
     step = make_step(memory_file)
@@ -281,7 +298,8 @@ def test_fallback_warnings_are_sparse_and_counted(memory_file, caplog):
     assert len(warnings) == 2, warnings
     assert "1 of 1 episode starts" in warnings[0] and "10 of 10 episode starts" in warnings[1]
     assert step.method_counts == {"memory_contact": 12} and step.transfer_fallbacks == 12
-    assert not [r for r in caplog.records if r.levelno == logging.INFO]  # per-episode lines are DEBUG
+    assert len([r for r in caplog.records if r.levelno == logging.INFO]) == 10  # the other fallbacks
+    assert eval_events(caplog.text)["anchor_fallbacks"] == {"memory_contact": 12}
 
 
 def test_log_level_env_var_shows_debug_lines_and_rejects_typos(monkeypatch, capsys):

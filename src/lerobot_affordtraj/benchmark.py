@@ -27,7 +27,7 @@ import numpy as np
 
 from .configuration_affordtraj import METHOD_NAMES
 from .fast_dataset import ENV_VAR
-from .progress import LOG_INTERVAL_S
+from .progress import ANCHOR_FALLBACK_EVENT, EMPTY_CLOUD_EVENT, LOG_INTERVAL_S
 from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
 from .stats import mcnemar_exact, wilson_interval
 
@@ -80,11 +80,22 @@ CPU_STEPS = {task: 2400 for task in TASK_ORDER}
 #: Seed ranges. Final numbers: from `FINAL_EVAL_SEED`, never used for anything else (not for choosing steps,
 #: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...
 FINAL_EVAL_SEED = 200_000
-#: What `ManiSkillEnv` logs for a frame that reused the previous cloud (counted per cell).
-EMPTY_CLOUD_WARNING = "Reusing the previous frame's cloud"
 VALIDATION_SEED = 150_000
 #: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
 RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
+
+
+def eval_events(eval_log: str) -> dict:
+    """What went wrong inside an evaluation without stopping it, counted from lerobot-eval's log: frames
+    whose point cloud came out empty (the previous one was reused) and episode starts whose anchor fell
+    back, by the method used instead (`progress.*_EVENT`)."""
+    frames = re.findall(re.escape(EMPTY_CLOUD_EVENT) + r" (\d+) frame", eval_log)
+    fallbacks = re.findall(re.escape(ANCHOR_FALLBACK_EVENT) + r" (\w+)", eval_log)
+    return {
+        "empty_cloud_frames": sum(int(n) for n in frames),
+        "empty_cloud_episodes": len(frames),
+        "anchor_fallbacks": {m: fallbacks.count(m) for m in sorted(set(fallbacks))},
+    }
 
 
 @dataclass
@@ -610,8 +621,7 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
         "eval_chunks_reused": chunks_reused,
         "git_commit": git_commit(),
         "settings": asdict(settings),
-        # frames whose cloud came out empty and reused the previous one (ManiSkillEnv warns on each)
-        "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
+        **eval_events(eval_log),
         "demo_seeds": meta["demo_seeds"],
         "contact_label": meta.get("contact_label"),
         "policy_config": json.loads((checkpoint / "config.json").read_text()),

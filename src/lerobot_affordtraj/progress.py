@@ -2,7 +2,9 @@
 
 Progress bars: the usual tqdm bar on a terminal; off a terminal (a log, CI, a background run) one line at
 most every 30 s instead of one per update. Log level: LeRobot's CLIs print INFO and up; per-episode detail
-of this package (each anchor, each reused cloud) is DEBUG, shown with `AFFORDTRAJ_LOG_LEVEL=DEBUG`.
+of this package (each anchor, each reused cloud) is DEBUG, shown with `AFFORDTRAJ_LOG_LEVEL=DEBUG`, except
+the events an evaluation summary counts (`*_EVENT`): one line each, which the benchmark and the quickstart
+count in lerobot-eval's log.
 """
 
 import logging
@@ -16,6 +18,12 @@ from tqdm import tqdm
 LOG_INTERVAL_S = 30.0
 #: Environment variable: a logging level name (DEBUG, INFO, ...) for this package's loggers.
 LOG_LEVEL_ENV_VAR = "AFFORDTRAJ_LOG_LEVEL"
+#: Starts the line an episode with empty-cloud frames logs when it ends (WARNING: it is also seen from a
+#: vector env's worker process), followed by "<n> frame(s)".
+EMPTY_CLOUD_EVENT = "affordtraj event: empty-cloud frames in the episode:"
+#: Starts the line each episode start whose anchor fell back logs (WARNING at the 1st, 10th, 100th ...,
+#: INFO otherwise), followed by the method used ("memory_contact" or "medoid").
+ANCHOR_FALLBACK_EVENT = "affordtraj event: anchor fallback to"
 
 
 def progress(iterable=None, **kwargs) -> tqdm:

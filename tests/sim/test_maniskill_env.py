@@ -287,11 +287,12 @@ def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):
     import dataclasses
     import logging
 
+    from lerobot_affordtraj.benchmark import eval_events
     from lerobot_affordtraj.geometry.pointcloud import EmptyCloudError
     from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
 
     for mode in ("previous", "error"):
-        env = ManiSkillEnv("PushCube-v1", empty_cloud=mode)
+        env = ManiSkillEnv("PushCube-v1", empty_cloud=mode, max_episode_steps=2)
         try:
             first, info = env.reset(seed=3)
             assert info["empty_cloud_frames"] == 0
@@ -308,8 +309,48 @@ def test_an_empty_cloud_frame_reuses_the_previous_cloud_and_is_counted(caplog):
             assert info["empty_cloud_frames"] == 1 and "Reusing the previous frame's cloud" in caplog.text
             np.testing.assert_array_equal(frame["pointcloud"], first["pointcloud"])
             assert frame["episode_step"][0] == 1  # the rest of the frame is this step's
+            with caplog.at_level(logging.WARNING):
+                *_, truncated, info = env.step(np.zeros(4, np.float32))
+            assert truncated and info["empty_cloud_frames"] == 2
+            # the episode's end logs the count the benchmark and the quickstart record
+            assert eval_events(caplog.text)["empty_cloud_frames"] == 2
             env.task_spec = spec
             env.reset(seed=4)
             assert env._empty_cloud_frames == 0
         finally:
             env.close()
+
+
+def test_an_object_occluded_at_the_episode_start_does_not_stop_the_evaluation(memory_file, caplog):
+    """StackCube's held-out seed 200027 starts with cube A behind the gripper from `base_camera`: its mask
+    is empty, so the anchor step takes the task's medoid contact and logs a fallback event (it once ended a
+    benchmark evaluation with "empty object mask")."""
+    import logging
+
+    from lerobot_affordtraj.affordance.memory import load_memory
+    from lerobot_affordtraj.benchmark import eval_events
+    from lerobot_affordtraj.constants import OBS_CONTACT_POINT
+    from lerobot_affordtraj.processors.anchor_step import AffordTrajAnchorStep, AnchorSettings
+    from lerobot_affordtraj.synthetic import SYNTHETIC_TASK
+
+    from ..helpers import run_step
+
+    spec = get_task_spec("StackCube-v1")
+    cube_a = spec.expected_segmentation_ids["cubeA"]
+    env = ManiSkillEnv("StackCube-v1", perception=True)
+    try:
+        obs, _ = env.reset(seed=200027)
+    finally:
+        env.close()
+    camera = spec.render_camera
+    assert not np.any(obs[f"{camera}_segmentation"] == cube_a)  # the occluded frame
+    batched = {k: v[None] for k, v in obs.items() if k != "pixels"}
+    batch = preprocess_observation({**batched, "pixels": {camera: obs["pixels"][camera][None]}})
+    step = AffordTrajAnchorStep(
+        settings=AnchorSettings(camera=camera, target_segmentation_ids=(cube_a,), task=SYNTHETIC_TASK)
+    )
+    step.set_memory(load_memory(memory_file))  # the synthetic task's memory: only the medoid is used
+    with caplog.at_level(logging.INFO):
+        out = run_step(step, batch)
+    assert step.anchors[0].method == "medoid" and torch.isfinite(out[OBS_CONTACT_POINT]).all()
+    assert eval_events(caplog.text)["anchor_fallbacks"] == {"medoid": 1}

@@ -17,7 +17,8 @@ Modes:
 Fallback: when correspondence or depth fails (too few features, no depth at the matched pixel, a contact
 that does not lie on the object's back-projected points) and `transfer_fallback="memory_contact"`, the
 retrieved entry's object-frame contact is used and `Anchor.fallback_reason` says why (the preprocessor
-step logs it); with "error" the failure is raised.
+step logs it); when the object shows no pixel at all (occluded at the episode start), there is nothing to
+retrieve with and the task's medoid entry is used. With "error" the failure is raised.
 """
 
 from dataclasses import dataclass
@@ -50,7 +51,7 @@ class Anchor:
     entry: int  # retrieved memory row
     similarity: float
     method: str  # "transfer" | "memory_contact" | "medoid"
-    fallback_reason: str | None = None  # why contact transfer fell back to the memory's contact, if it did
+    fallback_reason: str | None = None  # why transfer (or retrieval) fell back, if it did
 
 
 def project(point_world: np.ndarray, intrinsics: np.ndarray, cam_to_world: np.ndarray) -> np.ndarray:
@@ -118,9 +119,12 @@ def estimate_anchor(
 ) -> Anchor:
     """The episode's anchor c~ (object frame) from the current object pose and one view (module doc).
 
+    An empty object mask (the object occluded at the episode start) leaves nothing to retrieve with: the
+    task's medoid entry is used, with `fallback_reason` set (with transfer_fallback="error" it raises).
+
     Raises:
-        ValueError: empty memory / unknown task, empty object mask, no view in perception mode, and
-            (with transfer_fallback="error") correspondence or depth failures.
+        ValueError: empty memory / unknown task, no view in perception mode, and (with
+            transfer_fallback="error") an empty object mask, correspondence or depth failures.
     """
     from .transfer import back_project, crop_object
 
@@ -135,8 +139,18 @@ def estimate_anchor(
             )
         entry = medoid_entry(memory, task)
         return Anchor(memory.contact[entry].numpy(), entry, float("nan"), "medoid")
+    if not np.any(view.mask):
+        # Nothing to retrieve with (the object occluded, e.g. behind the gripper, or out of the view).
+        if transfer_fallback == "error":
+            raise ValueError(
+                "empty object mask: the target object shows no pixel in the anchor camera's segmentation "
+                "(occluded or out of view, or the wrong target segmentation ids / camera)."
+            )
+        reason = "empty object mask: the target object is occluded or out of the anchor camera's view"
+        entry = medoid_entry(memory, task)
+        return Anchor(memory.contact[entry].numpy(), entry, float("nan"), "medoid", fallback_reason=reason)
     crop_size = int(memory.crop.shape[1]) if len(memory) else 128
-    crop, crop_mask, box = crop_object(view.rgb, view.mask, size=crop_size)  # empty mask -> ValueError
+    crop, crop_mask, box = crop_object(view.rgb, view.mask, size=crop_size)
     entry, similarity = memory.retrieve(task, encoder.encode(crop[None], crop_mask[None])[0])
     if mode == "privileged":
         return Anchor(memory.contact[entry].numpy(), entry, similarity, "memory_contact")

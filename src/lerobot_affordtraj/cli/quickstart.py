@@ -22,7 +22,7 @@ from pathlib import Path
 
 import draccus
 
-from ..benchmark import EMPTY_CLOUD_WARNING, ensure_demos, parse_losses, run_logged
+from ..benchmark import ensure_demos, eval_events, parse_losses, run_logged
 from ..fast_dataset import ENV_VAR
 from ..model_card import build_model_card
 from ..plots import loss_curve, per_seed_strip, pyplot, save_figure, success_bars
@@ -200,7 +200,7 @@ def run_quickstart(cfg: QuickstartConfig) -> dict:
         "plot": str(plot.resolve()),
         "checkpoint": str(ckpt.resolve()),
         "model_card": str(card.resolve()),
-        "empty_cloud_frames": eval_log.count(EMPTY_CLOUD_WARNING),
+        **eval_events(eval_log),
     }
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     print(

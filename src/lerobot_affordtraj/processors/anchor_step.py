@@ -57,7 +57,7 @@ from ..constants import (
 )
 from ..geometry.camera import RGBDView
 from ..geometry.se3 import check_pose, pose_apply, pose_compose
-from ..progress import sparse_warning_level
+from ..progress import ANCHOR_FALLBACK_EVENT, sparse_warning_level
 
 logger = logging.getLogger(__name__)
 
@@ -90,7 +90,8 @@ class AnchorSettings:
         matcher: Correspondence: "sift_ransac" (no weights) or "dinov2".
         matcher_path: Local directory of the DINOv2 weights (for "dinov2").
         transfer_fallback: On a failed transfer: "memory_contact" (warn, use the retrieved demo's
-            object-frame contact) or "error".
+            object-frame contact; with the object occluded at the episode start, the task's medoid demo's)
+            or "error".
         task: Task label used for retrieval; None takes the env's/robot's task string.
         episode_start_jump: Object-pose jump (m) between consecutive frames that marks an episode start when
             the observation has no `observation.episode_step`; 0 disables.
@@ -366,7 +367,7 @@ class AffordTrajAnchorStep(_AnchorStepFields):
         self._anchors[b] = anchor
         self.method_counts[anchor.method] += 1
         if anchor.fallback_reason is not None:
-            self._log_fallback(anchor.fallback_reason)
+            self._log_fallback(anchor)
         if self.produce_replay and int(self.memory.motion_length[anchor.entry]) < 2:
             raise ValueError(
                 f"affordtraj_anchor (AffordDP replay): memory entry {anchor.entry} holds no demo motion. "
@@ -387,16 +388,23 @@ class AffordTrajAnchorStep(_AnchorStepFields):
             ", ".join(f"{v:.4f}" for v in pose[b].tolist()),
         )
 
-    def _log_fallback(self, reason: str) -> None:
-        """WARNING at the 1st, 10th, 100th, ... fallback of the run (with the count), DEBUG otherwise."""
+    def _log_fallback(self, anchor: Anchor) -> None:
+        """One `ANCHOR_FALLBACK_EVENT` line per fallback: WARNING at the 1st, 10th, 100th, ... of the run
+        (with the count), INFO otherwise (evaluation summaries count these lines)."""
         self.transfer_fallbacks += 1
         n, starts = self.transfer_fallbacks, sum(self.method_counts.values())
+        used = {
+            "memory_contact": "the retrieved demo's object-frame contact",
+            "medoid": "the task's medoid demo's object-frame contact (nothing to retrieve with)",
+        }[anchor.method]
         logger.log(
-            sparse_warning_level(n),
-            "affordtraj anchor: contact transfer failed (%s); using the retrieved demo's object-frame "
-            "contact. Fallbacks so far: %d of %d episode starts (warned again at 10, 100, ...; each one "
-            "at DEBUG).",
-            reason,
+            max(sparse_warning_level(n), logging.INFO),
+            "%s %s (%s); using %s. Fallbacks so far: %d of %d episode starts (warned at the 1st, 10th, "
+            "100th, ...).",
+            ANCHOR_FALLBACK_EVENT,
+            anchor.method,
+            anchor.fallback_reason,
+            used,
             n,
             starts,
         )

@@ -17,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ...geometry.pointcloud import EmptyCloudError
-from ...progress import sparse_warning_level
+from ...progress import EMPTY_CLOUD_EVENT, sparse_warning_level
 from .observation import camera_rgb, maniskill_frame
 from .tasks import (
     FRAME_PIXELS,
@@ -269,6 +269,14 @@ class ManiSkillEnv(gym.Env):
             self._elapsed >= self._max_episode_steps or bool(np.asarray(truncated).reshape(-1)[0])
         )
         frame = self._frame()
+        if (terminated or truncated) and self._empty_cloud_frames:
+            logger.warning(
+                "%s %d frame(s) (ManiSkillEnv(%s), %d steps; each reused the previous frame's cloud).",
+                EMPTY_CLOUD_EVENT,
+                self._empty_cloud_frames,
+                self.task,
+                self._elapsed,
+            )
         info = {
             "is_success": success,
             "elapsed_steps": self._elapsed,
