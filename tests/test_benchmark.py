@@ -4,6 +4,7 @@ real `lerobot-train` / `lerobot-eval`), resumed without re-running and restartin
 import json
 import math
 import shutil
+from dataclasses import replace
 
 import pytest
 
@@ -187,6 +188,7 @@ def test_an_interrupted_cell_resumes_from_its_latest_checkpoint(tmp_path):
     assert saved_training_step(cell, 2400, 0, 32) == 400
     assert saved_training_step(cell, 1200, 0, 32) == 0  # other steps, seed or batch: not this cell's
     assert saved_training_step(cell, 2400, 1, 32) == 0 and saved_training_step(cell, 2400, 0, 64) == 0
+    assert saved_training_step(cell, 2400, 0, 32, "sample") == 0  # an epsilon training is not a sample one
     _checkpoint(cell, 800)
     at_2400 = _checkpoint(cell, 2400)
     assert saved_training_step(cell, 2400, 0, 32) == 2400
@@ -219,3 +221,22 @@ def test_a_cell_trained_before_runs_were_recorded_times_its_bar(tmp_path):
     assert training_seconds(cell, 2400) == 2 * 3600 + 23 * 60 + 45
     (cell / "train.log").write_text(f"{bar.replace('2400/2400', '1200/2400')}\n")
     assert training_seconds(cell, 2400) is None
+
+
+def test_a_record_from_before_prediction_type_is_an_epsilon_cell(tmp_path, capsys):
+    """Records written before `prediction_type` joined the cell key count as epsilon cells: done for
+    epsilon settings, not for `sample` (the default); an unknown value is refused before anything runs."""
+    from lerobot_affordtraj.benchmark import BenchmarkSettings, cell_key, run_benchmark
+
+    settings = BenchmarkSettings(steps=20, eval_episodes=2, prediction_type="epsilon")
+    old = {k: v for k, v in cell_key("PushCube-v1", "dp3", 0, settings).items() if k != "prediction_type"}
+    results = tmp_path / "results.jsonl"
+    results.write_text(json.dumps(old) + "\n")
+    assert run_benchmark(["PushCube-v1"], ["dp3"], [0], settings, tmp_path, results) == []
+    assert "done earlier" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="--prediction_type='noise'"):
+        run_benchmark(
+            ["PushCube-v1"], ["dp3"], [0], replace(settings, prediction_type="noise"), tmp_path, results
+        )
+    sample = cell_key("PushCube-v1", "dp3", 0, replace(settings, prediction_type="sample"))
+    assert sample != {**old, "prediction_type": "epsilon"}

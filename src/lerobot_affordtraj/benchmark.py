@@ -118,6 +118,9 @@ class BenchmarkSettings:
         eval_chunk: Evaluation episodes per `lerobot-eval` run; an interrupted cell re-runs only its
             unfinished chunk. Episode i still uses the env seed eval_seed + i (each chunk starts LeRobot's
             `--seed` at its first episode's seed, which also seeds the policy's noise for that chunk).
+        prediction_type: The action model's `--policy.prediction_type`: "sample" (DP3's; the CPU
+            protocol's) or "epsilon" (the paper's). At 2400 small-preset steps the epsilon model samples
+            StackCube actions no better than the mean action, the sample model fits them (docs/benchmark.md).
     """
 
     num_demos: int | None = None
@@ -131,6 +134,7 @@ class BenchmarkSettings:
     anchor_mode: str = "perception"
     checkpoint_every: int = 400
     eval_chunk: int = 10
+    prediction_type: str = "sample"
 
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
@@ -153,7 +157,12 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "preset": settings.preset,
         "batch_size": settings.batch_size,
         "anchor_mode": settings.anchor_mode,
+        "prediction_type": settings.prediction_type,
     }
+
+
+#: The value a key field of `cell_key` had in records written before the field existed.
+KEY_DEFAULTS = {"prediction_type": "epsilon"}
 
 
 def load_records(path: Path) -> list[dict]:
@@ -389,6 +398,7 @@ def train_command(
         f"--policy.anchor_camera={meta['camera']}",
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
         f"--policy.anchor_mode={settings.anchor_mode}",
+        f"--policy.prediction_type={settings.prediction_type}",
         "--policy.push_to_hub=false",
         "--wandb.enable=false",
     ]
@@ -421,9 +431,12 @@ TRAIN_RUNS_FILE = "train_runs.json"
 CHUNK_SECONDS_FILE = "wall_seconds.txt"
 
 
-def saved_training_step(cell_dir: Path, steps: int, seed: int, batch_size: int) -> int:
+def saved_training_step(
+    cell_dir: Path, steps: int, seed: int, batch_size: int, prediction_type: str = "epsilon"
+) -> int:
     """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
-    none or its `train_config.json` has other steps, seed or batch size (then the cell starts afresh).
+    none or its `train_config.json` has other steps, seed, batch size or prediction type (then the cell
+    starts afresh).
 
     LeRobot points `checkpoints/last` at a checkpoint only after writing it whole, so the step it names was
     saved completely, with its optimizer, scheduler and RNG state.
@@ -434,7 +447,9 @@ def saved_training_step(cell_dir: Path, steps: int, seed: int, batch_size: int) 
         step = int(json.loads((last / "training_state" / "training_step.json").read_text())["step"])
     except (OSError, ValueError, KeyError, TypeError):
         return 0
-    if (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size")) != (steps, seed, batch_size):
+    saved = (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size"))
+    saved_type = (cfg.get("policy") or {}).get("prediction_type", KEY_DEFAULTS["prediction_type"])
+    if saved != (steps, seed, batch_size) or saved_type != prediction_type:
         return 0
     return min(step, steps)
 
@@ -474,11 +489,11 @@ def prune_checkpoints(cell_dir: Path, steps: int) -> None:
 
 
 def train_cell(
-    cell_dir: Path, cmd: list[str], steps: int, seed: int, batch_size: int
+    cell_dir: Path, cmd: list[str], steps: int, seed: int, settings: BenchmarkSettings
 ) -> tuple[str, float | None, int]:
     """Run, resume or reuse one cell's training; return (this and earlier runs' log text, training
     seconds, the step it resumed from: 0 for a fresh start, `steps` when it had finished)."""
-    saved = saved_training_step(cell_dir, steps, seed, batch_size)
+    saved = saved_training_step(cell_dir, steps, seed, settings.batch_size, settings.prediction_type)
     log_path = cell_dir / "train.log"
     if saved == steps:
         logger.warning("%s: reusing its finished training", cell_dir)
@@ -588,9 +603,7 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
 
     train_dir = cell_dir / "train"
     cmd = train_command(task, method, seed, values["steps"], settings, data, memory_path, meta, train_dir)
-    log, timings["train_s"], resumed_from = train_cell(
-        cell_dir, cmd, values["steps"], seed, settings.batch_size
-    )
+    log, timings["train_s"], resumed_from = train_cell(cell_dir, cmd, values["steps"], seed, settings)
     losses = parse_losses(log, log_freq=50)
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
 
@@ -651,7 +664,14 @@ def run_benchmark(
             raise ValueError(
                 f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}."
             )
-    keys = [{k: r.get(k) for k in cell_key(tasks[0], methods[0], 0, settings)} for r in load_records(results)]
+    for name, value, known in (
+        ("prediction_type", settings.prediction_type, ("epsilon", "sample")),
+        ("anchor_mode", settings.anchor_mode, ("perception", "privileged")),
+    ):
+        if value not in known:
+            raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")
+    fields_ = cell_key(tasks[0], methods[0], 0, settings)
+    keys = [{k: r.get(k, KEY_DEFAULTS.get(k)) for k in fields_} for r in load_records(results)]
     cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
     new = []
     for i, (task, method, seed) in enumerate(cells):

@@ -28,8 +28,8 @@ from .help_text import documented
 @dataclass
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
-    batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk) and which cells,
-    where, and the report.
+    batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk, prediction_type) and
+    which cells, where, and the report.
 
     Args:
         tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,
