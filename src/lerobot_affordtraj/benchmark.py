@@ -654,7 +654,8 @@ def run_benchmark(
 ) -> list[dict]:
     """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it
     finishes."""
-    from .configuration_affordtraj import CONDITIONING_MODES
+    from .affordance.anchor import ANCHOR_MODES
+    from .configuration_affordtraj import CONDITIONING_MODES, PREDICTION_TYPES
 
     for task in tasks:
         if task not in TASKS:
@@ -665,8 +666,8 @@ def run_benchmark(
                 f"--methods: {method!r} is not a method; choose from {sorted(CONDITIONING_MODES)}."
             )
     for name, value, known in (
-        ("prediction_type", settings.prediction_type, ("epsilon", "sample")),
-        ("anchor_mode", settings.anchor_mode, ("perception", "privileged")),
+        ("prediction_type", settings.prediction_type, PREDICTION_TYPES),
+        ("anchor_mode", settings.anchor_mode, ANCHOR_MODES),
     ):
         if value not in known:
             raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")

@@ -91,6 +91,8 @@ CONDITIONING_MODES: dict[str, ConditioningSpec] = {
     # AffordTrajDP: anchor contact point c and its propagation tau through the predicted poses.
     "full": ConditioningSpec(OBS_CONTACT_POINT, "affordance", OBS_CONTACT_POINT),
 }
+#: What the action model's U-Net predicts: the noise (the paper's equations) or the clean sequence (DP3).
+PREDICTION_TYPES = ("epsilon", "sample")
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
     "dp3": "DP3",
@@ -360,7 +362,7 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(
                 f"`conditioning` must be one of {sorted(CONDITIONING_MODES)}, got {self.conditioning!r}."
             )
-        if self.prediction_type not in ("epsilon", "sample"):
+        if self.prediction_type not in PREDICTION_TYPES:
             raise ValueError(
                 f"`prediction_type` must be 'epsilon' or 'sample', got {self.prediction_type!r}."
             )
