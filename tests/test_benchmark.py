@@ -57,6 +57,11 @@ def test_report_table_and_chart(tmp_path):
     assert png.stat().st_size > 10_000
     with pytest.raises(ValueError, match="no benchmark records"):
         report([], tmp_path)
+    # one table is one protocol: records without the field are epsilon ones
+    sample = {**_record("PushCube-v1", "dp3", 0, [True] * 10), "prediction_type": "sample"}
+    with pytest.raises(ValueError, match=r"mix prediction types \['epsilon', 'sample'\]"):
+        report([*records, sample], tmp_path)
+    assert "prediction type: sample" in report([sample], tmp_path)[0].read_text()
 
 
 def test_a_torn_last_line_is_skipped(tmp_path, caplog):

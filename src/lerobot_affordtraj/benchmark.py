@@ -165,6 +165,11 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
 KEY_DEFAULTS = {"prediction_type": "epsilon"}
 
 
+def record_prediction_type(record: dict) -> str:
+    """The action model's prediction type a record's cell trained with."""
+    return record.get("prediction_type", KEY_DEFAULTS["prediction_type"])
+
+
 def load_records(path: Path) -> list[dict]:
     """The records of a results file (none when it does not exist); a torn last line is reported and
     skipped."""
@@ -717,6 +722,12 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
 
     if not records:
         raise ValueError("no benchmark records to report (run some cells first).")
+    types = sorted({record_prediction_type(r) for r in records})
+    if len(types) > 1:
+        raise ValueError(
+            f"the records mix prediction types {types}: one table is one protocol; report them apart "
+            "(affordtraj-benchmark --report --prediction_type=<type>)."
+        )
     tasks = [t for t in TASK_ORDER if any(r["task"] == t for r in records)]
     tasks += sorted({r["task"] for r in records} - set(tasks))
     methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in records)]
@@ -743,7 +754,8 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
             lines.append(f"| {METHOD_NAMES[m]} (paper) | " + " | ".join(cells) + f" | {avg} |")
     legend = (
         "Ours: successes/episodes = % [95 % Wilson interval], evaluation seeds from each record's "
-        "`eval_seed`; several training seeds: mean ± std. Paper: mean ± std over 5 seeds × 30 trials."
+        f"`eval_seed`; several training seeds: mean ± std; action prediction type: {types[0]}. Paper: "
+        "mean ± std over 5 seeds × 30 trials."
     )
     lines += ["", legend, ""]
     tests = []

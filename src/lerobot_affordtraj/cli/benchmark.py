@@ -20,7 +20,7 @@ from pathlib import Path
 
 import draccus
 
-from ..benchmark import BenchmarkSettings, load_records, report, run_benchmark
+from ..benchmark import BenchmarkSettings, load_records, record_prediction_type, report, run_benchmark
 from .help_text import documented
 
 
@@ -62,7 +62,14 @@ def _split(value: str, name: str) -> list[str]:
 def run(cfg: BenchmarkConfig) -> None:
     results = Path(cfg.results) if cfg.results else Path(cfg.output_dir) / "results.jsonl"
     if cfg.report:
-        md, png = report(load_records(results), Path(cfg.report_dir) if cfg.report_dir else results.parent)
+        records = load_records(results)
+        shown = [r for r in records if record_prediction_type(r) == cfg.prediction_type]
+        if len(shown) < len(records):
+            print(
+                f"{len(records) - len(shown)} records of another prediction type left out (this table: "
+                f"--prediction_type={cfg.prediction_type})"
+            )
+        md, png = report(shown, Path(cfg.report_dir) if cfg.report_dir else results.parent)
         print(md.read_text())
         print(f"table: {md.resolve()}\nchart: {png.resolve()}")
         return
