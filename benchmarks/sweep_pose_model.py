@@ -2,7 +2,11 @@
 demos against hold-last and constant velocity (prints numbers, asserts nothing).
 
     .venv/bin/python benchmarks/sweep_pose_model.py --train data/pushcube --heldout data/pushcube_heldout \
-        [--steps 4000 --batch 64 --denoiser mlp --state 1 --noise_prob 0.5 --repeats 4 --ddim 10]
+        [--steps 4000 --batch 64 --denoiser mlp --state 1 --noise_prob 0.5 --repeats 4 --ddim 10 \
+         --prediction epsilon --state_delta 0]
+
+With another job on the same cores, run it with OMP_NUM_THREADS=1: two threads fighting for one core made
+it 5-8x slower here.
 
 Why: `lerobot-train` trains the pose model beside the action model (~25 min per PushCube run here); this loop
 trains the same `PoseTrajectoryDiffusion` on the same normalized inputs (the policy's geometry normalizer
@@ -52,6 +56,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--train", required=True)
     ap.add_argument("--heldout", required=True)
+    ap.add_argument("--train_episodes", default=None, help="start:stop of --train's episodes (default: all)")
+    ap.add_argument("--heldout_episodes", default=None, help="start:stop of --heldout's episodes")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=64)
     ap.add_argument("--lr", type=float, default=1e-4)
@@ -64,6 +70,11 @@ def main():
     ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--initial_noise", default="zero", choices=("zero", "seeded"))
     ap.add_argument("--rotation_ref", default="hold", choices=("velocity", "hold"))
+    ap.add_argument("--prediction", default="epsilon", choices=("epsilon", "sample"))
+    ap.add_argument("--hidden", type=int, default=256, help="width of the MLP denoiser's blocks")
+    ap.add_argument("--blocks", type=int, default=3, help="residual blocks of the MLP denoiser")
+    ap.add_argument("--weight_decay", type=float, default=1e-6)
+    ap.add_argument("--state_delta", type=int, default=0, help="condition on the state's last increment (1)")
     args = ap.parse_args()
     torch.manual_seed(0)
 
@@ -77,25 +88,34 @@ def main():
         return torch.cat([geometry.normalize_points(p[..., :3]), p[..., 3:]], -1)
 
     def inputs(h, tg, s):
+        """(frame, history, extra condition, delta condition) as `AffordTrajModel` builds them."""
         frame = norm_pose(tg[:, -1])
         history = pose_in_frame(frame[:, None], norm_pose(h))
         state = 2 * (s - smin) / (smax - smin).clamp_min(1e-8) - 1
         extra = torch.cat([state.flatten(1), norm_pose(h[:, -1])], -1) if args.state else None
-        return frame, history, extra
+        return frame, history, extra, (state[:, -1] - state[:, -2]) if args.state_delta else None
 
-    hist, tgt, st, fut, valid = frames(read_episodes(train))
+    def span(text):
+        return None if text is None else list(range(*map(int, text.split(":"))))
+
+    hist, tgt, st, fut, valid = frames(read_episodes(train, span(args.train_episodes)))
     hist, tgt, st, fut = hist.float(), tgt.float(), st.float(), fut.float()
+
     model = PoseTrajectoryDiffusion(
         denoiser=args.denoiser,
         num_inference_steps=args.ddim,
         extra_cond_dim=(2 * st.shape[-1] + 7) * args.state,
+        delta_cond_dim=st.shape[-1] * args.state_delta,
         history_noise_mm=args.noise_mm,
         history_noise_deg=args.noise_deg,
         history_noise_prob=args.noise_prob,
         rotation_reference=args.rotation_ref,
+        prediction_type=args.prediction,
+        mlp_hidden_dim=args.hidden,
+        mlp_num_blocks=args.blocks,
     )
     model.metres_per_unit.fill_(float(scale))
-    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=1e-6)
+    opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda i: min(1.0, (i + 1) / 200) * 0.5 * (1 + np.cos(np.pi * i / args.steps))
     )
@@ -104,10 +124,9 @@ def main():
     model.train()
     for i in range(args.steps):
         b = torch.randint(0, len(hist), (args.batch,))
-        frame, history, extra = inputs(hist[b], tgt[b], st[b])
-        loss = model.compute_loss(
-            history, pose_in_frame(frame[:, None], norm_pose(fut[b])), valid[b], extra, repeats=args.repeats
-        )
+        frame, history, extra, delta = inputs(hist[b], tgt[b], st[b])
+        future = pose_in_frame(frame[:, None], norm_pose(fut[b]))
+        loss = model.compute_loss(history, future, valid[b], extra, repeats=args.repeats, delta_cond=delta)
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -118,7 +137,7 @@ def main():
     tracked = [False]
 
     def predict(h, tg, s):
-        frame, history, extra = inputs(h.float(), tg.float(), s.float())
+        frame, history, extra, delta = inputs(h.float(), tg.float(), s.float())
         shape = (h.shape[0], H, RESIDUAL_DIM)
         noise = (
             torch.zeros(shape)
@@ -126,11 +145,12 @@ def main():
             else torch.randn(shape, generator=torch.Generator().manual_seed(0))
         )
         out = pose_compose(
-            frame[:, None], model.sample(history, noise=noise, extra_cond=extra, noisy_history=tracked[0])
+            frame[:, None],
+            model.sample(history, noise=noise, extra_cond=extra, noisy_history=tracked[0], delta_cond=delta),
         )
         return torch.cat([geometry.unnormalize_points(out[..., :3]), out[..., 3:]], -1).double()
 
-    heldout = read_episodes(LeRobotDataset("local/heldout", root=args.heldout))
+    heldout = read_episodes(LeRobotDataset("local/heldout", root=args.heldout), span(args.heldout_episodes))
     for mm, deg in ((0.0, 0.0), (2.0, 1.0)):
         tracked[0] = mm > 0
         gen = torch.Generator().manual_seed(0)

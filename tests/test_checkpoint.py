@@ -288,3 +288,19 @@ def test_pose_rotation_reference_is_stored_and_old_checkpoints_keep_velocity(syn
     save_file(tensors, str(tmp_path / "model.safetensors"))
     old = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
     assert old.model.pose_model.rotation_reference == "velocity" == old.config.pose_rotation_reference
+
+
+def test_pose_prediction_type_is_stored_and_old_checkpoints_keep_epsilon(synthetic_dataset, tmp_path):
+    """The pose model's prediction type is in its weights; weights saved before the option (no
+    `prediction_type_code`) load as the noise prediction they were trained with, scheduler and config too."""
+    policy, _, _ = make_tiny_policy(synthetic_dataset, pose_prediction_type="sample")
+    assert policy.model.pose_model.scheduler.config.prediction_type == "sample"
+    policy.save_pretrained(tmp_path)
+    new = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+    assert new.model.pose_model.prediction_type == "sample" == new.config.pose_prediction_type
+    tensors = load_file(str(tmp_path / "model.safetensors"))
+    del tensors["model.pose_model.prediction_type_code"]
+    save_file(tensors, str(tmp_path / "model.safetensors"))
+    old = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+    assert old.model.pose_model.prediction_type == "epsilon" == old.config.pose_prediction_type
+    assert old.model.pose_model.scheduler.config.prediction_type == "epsilon"

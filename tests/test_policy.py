@@ -237,3 +237,26 @@ def test_training_on_noised_or_predicted_poses(synthetic_dataset, source, monkey
     loss, _ = policy.forward(batch)
     loss.backward()
     assert torch.isfinite(loss)
+
+
+def test_pose_model_options_sample_and_state_velocity(synthetic_dataset, tmp_path):
+    """`pose_prediction_type="sample"` and `pose_condition_on_state_velocity` train, fit the velocity's
+    scale on the first batches, survive save/load, and give the same deterministic tau after loading."""
+    from lerobot_affordtraj.modeling_affordtraj import AffordTrajPolicy
+
+    policy, pre, _ = make_tiny_policy(
+        synthetic_dataset, pose_prediction_type="sample", pose_condition_on_state_velocity=True
+    )
+    pose_model = policy.model.pose_model
+    assert pose_model.delta_cond_dim == synthetic_dataset.meta.features[OBS_STATE]["shape"][0]
+    batch = pre(training_batch(synthetic_dataset, policy))
+    loss, info = policy.forward(batch)
+    loss.backward()
+    assert torch.isfinite(loss) and "pose_loss" in info
+    assert not torch.equal(pose_model.delta_scale, torch.ones_like(pose_model.delta_scale))
+    policy.eval()
+    poses = policy.model.predict_future_poses(batch)
+    policy.save_pretrained(tmp_path)
+    loaded = AffordTrajPolicy.from_pretrained(tmp_path, strict=True).eval()
+    assert loaded.config.pose_condition_on_state_velocity and loaded.config.pose_prediction_type == "sample"
+    torch.testing.assert_close(loaded.model.predict_future_poses(batch), poses)

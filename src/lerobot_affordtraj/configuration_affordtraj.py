@@ -179,6 +179,10 @@ class AffordTrajConfig(PreTrainedConfig):
             last orientation held; objects that slide or are carried mostly keep it) or "velocity" (the
             last angular velocity continued, as the translation always is). Checkpoints saved before this
             option used "velocity" and keep it when loaded (docs/pose_model.md).
+        pose_prediction_type: What the pose denoiser predicts: "epsilon" (the injected noise, the paper's
+            loss) or "sample" (the clean scaled residual; no 1/sqrt(alpha_bar) amplification of its error
+            at high noise). Checkpoints saved before this option predicted the noise and keep it when
+            loaded (docs/pose_model.md).
         pose_down_dims: Channel widths of the pose-trajectory U-Net ("unet").
         pose_step_embed_dim: Step-embedding width of the pose-trajectory denoiser.
         pose_mlp_hidden_dim: Width of the pose MLP's residual blocks ("mlp").
@@ -188,6 +192,10 @@ class AffordTrajConfig(PreTrainedConfig):
             object's current pose in the point-cloud frame, so it can foresee the onset of motion (the
             gripper reaching the object), which the pose history alone cannot. A step beyond the
             paper; False reproduces it.
+        pose_condition_on_state_velocity: Also condition the pose model on the robot state's last
+            increment, scaled to unit RMS on the first training batches: the gripper's velocity, which
+            a touched object follows; as a difference of two normalized states it is too small for the
+            network to read precisely. Needs n_obs_steps >= 2 (docs/pose_model.md).
         pose_clip_sample_range: Clip of the pose model's x0 estimate at each DDIM step (its residuals
             have unit RMS on the training data).
         pose_scale_fit_batches: Training batches whose residual RMS fixes the pose model's scales.
@@ -291,12 +299,14 @@ class AffordTrajConfig(PreTrainedConfig):
     # Pose-trajectory diffusion model ("traj", "spot" and "full").
     pose_denoiser: str = "mlp"
     pose_rotation_reference: str = "hold"
+    pose_prediction_type: str = "epsilon"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
     pose_mlp_hidden_dim: int = 256
     pose_mlp_num_blocks: int = 3
     pose_num_inference_steps: int = 10
     pose_condition_on_state: bool = True
+    pose_condition_on_state_velocity: bool = False
     pose_clip_sample_range: float = 5.0
     pose_scale_fit_batches: int = 20
     pose_history_noise_mm: float = 2.0
@@ -414,6 +424,10 @@ class AffordTrajConfig(PreTrainedConfig):
             raise ValueError(
                 f"`pose_rotation_reference` must be one of {POSE_ROTATION_REFERENCES}, "
                 f"got {self.pose_rotation_reference!r}."
+            )
+        if self.pose_prediction_type not in PREDICTION_TYPES:
+            raise ValueError(
+                f"`pose_prediction_type` must be 'epsilon' or 'sample', got {self.pose_prediction_type!r}."
             )
         if self.pose_denoiser not in POSE_DENOISERS:
             raise ValueError(f"`pose_denoiser` must be one of {POSE_DENOISERS}, got {self.pose_denoiser!r}.")

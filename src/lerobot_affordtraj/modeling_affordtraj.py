@@ -84,6 +84,7 @@ class AffordTrajPolicy(PreTrainedPolicy):
         pose_model = policy.model.pose_model
         if pose_model is not None:  # the weights know how their pose model was trained (older checkpoints)
             policy.config.pose_rotation_reference = pose_model.rotation_reference
+            policy.config.pose_prediction_type = pose_model.prediction_type
         return policy
 
     def generate_model_card(self, dataset_repo_id, model_type, license, tags, cfg=None, dataset_meta=None):
@@ -251,6 +252,7 @@ class AffordTrajModel(nn.Module):
                 horizon=config.affordance_horizon,
                 denoiser=config.pose_denoiser,
                 rotation_reference=config.pose_rotation_reference,
+                prediction_type=config.pose_prediction_type,
                 down_dims=tuple(config.pose_down_dims),
                 step_embed_dim=config.pose_step_embed_dim,
                 kernel_size=config.kernel_size,
@@ -260,6 +262,7 @@ class AffordTrajModel(nn.Module):
                 extra_cond_dim=(config.n_obs_steps * state_dim + POSE_DIM)
                 if config.pose_condition_on_state
                 else 0,
+                delta_cond_dim=state_dim if config.pose_condition_on_state_velocity else 0,
                 num_train_timesteps=config.num_train_timesteps,
                 num_inference_steps=config.pose_num_inference_steps,
                 beta_schedule=config.beta_schedule,
@@ -348,6 +351,14 @@ class AffordTrajModel(nn.Module):
             return None
         return torch.cat([batch[OBS_STATE].flatten(1), batch[OBS_OBJECT_POSE][:, -1]], dim=-1)
 
+    def pose_delta_condition(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B, S) the normalized robot state's last increment (the gripper's velocity, which the object
+        follows once touched), when `pose_condition_on_state_velocity`."""
+        if not self.config.pose_condition_on_state_velocity:
+            return None
+        state = batch[OBS_STATE]
+        return state[:, -1] - state[:, -2]
+
     def predict_future_poses(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, H, 7) future object poses T_{t+1..t+H} from the pose model, in the point-cloud frame.
 
@@ -367,6 +378,7 @@ class AffordTrajModel(nn.Module):
             noise=noise,
             extra_cond=self.pose_extra_condition(batch),
             noisy_history=self.config.pose_tracked_history,
+            delta_cond=self.pose_delta_condition(batch),
         )
         return pose_compose(frame.unsqueeze(1), sample)
 
@@ -475,6 +487,7 @@ class AffordTrajModel(nn.Module):
             future_mask=self.future_pose_mask(batch),
             extra_cond=self.pose_extra_condition(batch),
             repeats=self.config.pose_loss_repeats,
+            delta_cond=self.pose_delta_condition(batch),
         )
         info["pose_loss"] = pose_loss.item()
         return action_loss + self.config.pose_loss_weight * pose_loss, info

@@ -42,6 +42,10 @@ DENOISERS = ("unet", "mlp")
 #: What the rotation residual is taken against: the last rotation continued at its last angular velocity
 #: ("velocity"), or the last rotation held ("hold": objects that mostly slide keep their orientation).
 ROTATION_REFERENCES = ("velocity", "hold")  # index = the stored `rotation_reference_code`
+#: What the denoiser predicts: the injected noise ("epsilon", the paper's eq:traj_loss) or the clean
+#: residual ("sample"): an x0 estimate read off an epsilon prediction at high noise is the prediction
+#: divided by sqrt(alpha_bar) (~0.15 at the last step), which amplifies its error.
+PREDICTION_TYPES = ("epsilon", "sample")  # index = the stored `prediction_type_code`
 
 
 class PoseDenoiserMLP(nn.Module):
@@ -103,6 +107,9 @@ class PoseTrajectoryDiffusion(nn.Module):
         down_dims, step_embed_dim, kernel_size, n_groups: U-Net sizes (step_embed_dim also for "mlp").
         mlp_hidden_dim, mlp_num_blocks: MLP sizes.
         extra_cond_dim: Width of an extra condition vector passed to `compute_loss` / `sample` (0: none).
+        delta_cond_dim: Width of a velocity-like condition (e.g. the robot state's last increment) passed
+            as `delta_cond`: divided by its per-channel RMS, fitted on the same first training batches as
+            the residual scales, so a small displacement is a unit-scale input (0: none).
         num_train_timesteps, num_inference_steps, beta_schedule, beta_start, beta_end: diffusion schedule.
         clip_sample_range: The x0 estimate is clipped to +-this at each DDIM step (residuals have unit RMS).
         scale_fit_batches: Training batches whose residual RMS sets the scales (then frozen).
@@ -127,6 +134,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         mlp_hidden_dim: int = 256,
         mlp_num_blocks: int = 3,
         extra_cond_dim: int = 0,
+        delta_cond_dim: int = 0,
         num_train_timesteps: int = 100,
         num_inference_steps: int = 50,
         beta_schedule: str = "squaredcos_cap_v2",
@@ -139,6 +147,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         history_noise_deg: float = 0.0,
         history_noise_prob: float = 0.0,
         rotation_reference: str = "velocity",
+        prediction_type: str = "epsilon",
     ):
         super().__init__()
         from diffusers.schedulers.scheduling_ddim import DDIMScheduler
@@ -159,8 +168,16 @@ class PoseTrajectoryDiffusion(nn.Module):
             "rotation_reference_code",
             torch.tensor(ROTATION_REFERENCES.index(rotation_reference), dtype=torch.long),
         )
+        if prediction_type not in PREDICTION_TYPES:
+            raise ValueError(f"prediction_type must be one of {PREDICTION_TYPES}, got {prediction_type!r}.")
+        # Persistent as well: checkpoints written before the option predicted the noise.
+        self.register_buffer(
+            "prediction_type_code", torch.tensor(PREDICTION_TYPES.index(prediction_type), dtype=torch.long)
+        )
         self._register_load_state_dict_pre_hook(self._fill_rotation_reference)
+        self._register_load_state_dict_pre_hook(self._fill_prediction_type)
         self.history, self.horizon, self.extra_cond_dim = history, horizon, extra_cond_dim
+        self.delta_cond_dim = delta_cond_dim
         self.num_inference_steps = num_inference_steps
         self.scale_fit_batches, self.min_scale = scale_fit_batches, min_scale
         # Residual scales (H, 6), one per future step and channel (residuals grow with k), and their running
@@ -168,10 +185,13 @@ class PoseTrajectoryDiffusion(nn.Module):
         self.register_buffer("residual_scale", torch.ones(horizon, RESIDUAL_DIM))
         self.register_buffer("residual_sq_mean", torch.zeros(horizon, RESIDUAL_DIM))
         self.register_buffer("scale_batches_seen", torch.zeros((), dtype=torch.long))
+        if delta_cond_dim:
+            self.register_buffer("delta_scale", torch.ones(delta_cond_dim))
+            self.register_buffer("delta_sq_mean", torch.zeros(delta_cond_dim))
         self.history_noise = (history_noise_mm, history_noise_deg, history_noise_prob)
         self.register_buffer("metres_per_unit", torch.tensor(float("nan")))
         self.noise_flag = history_noise_prob > 0 and (history_noise_mm > 0 or history_noise_deg > 0)
-        cond_dim = history * 7 + RESIDUAL_DIM + extra_cond_dim + int(self.noise_flag)
+        cond_dim = history * 7 + RESIDUAL_DIM + extra_cond_dim + delta_cond_dim + int(self.noise_flag)
         if denoiser == "unet":
             if horizon % (2 ** (len(down_dims) - 1)) != 0:
                 raise ValueError(f"horizon ({horizon}) must be a multiple of 2 ** (len(down_dims) - 1).")
@@ -190,7 +210,7 @@ class PoseTrajectoryDiffusion(nn.Module):
             beta_end=beta_end,
             clip_sample=True,
             clip_sample_range=clip_sample_range,
-            prediction_type="epsilon",
+            prediction_type=prediction_type,
         )
 
     # Constant-velocity reference and residuals -------------------------------------------------------
@@ -198,6 +218,17 @@ class PoseTrajectoryDiffusion(nn.Module):
     @property
     def rotation_reference(self) -> str:
         return ROTATION_REFERENCES[int(self.rotation_reference_code)]
+
+    @property
+    def prediction_type(self) -> str:
+        return PREDICTION_TYPES[int(self.prediction_type_code)]
+
+    def _fill_prediction_type(self, state_dict, prefix, *args, **kwargs) -> None:
+        """Older weights lack the code: they predicted the noise. The scheduler follows the loaded code."""
+        key = prefix + "prediction_type_code"
+        if key not in state_dict:
+            state_dict[key] = torch.tensor(PREDICTION_TYPES.index("epsilon"), dtype=torch.long)
+        self.scheduler.register_to_config(prediction_type=PREDICTION_TYPES[int(state_dict[key])])
 
     @staticmethod
     def _fill_rotation_reference(state_dict, prefix, *args, **kwargs) -> None:
@@ -227,14 +258,17 @@ class PoseTrajectoryDiffusion(nn.Module):
         q = quat_mul(rotvec_to_quat(residual[..., 3:]), reference[..., 3:])
         return torch.cat([reference[..., :3] + residual[..., :3], quat_canonical(q)], dim=-1)
 
-    def _fit_scale(self, residual: Tensor, mask: Tensor) -> None:
-        """Running RMS of the residuals over the first `scale_fit_batches` training batches."""
+    def _fit_scale(self, residual: Tensor, mask: Tensor, delta_cond: Tensor | None) -> None:
+        """Running RMS of the residuals (and of `delta_cond`) over the first `scale_fit_batches` batches."""
         if int(self.scale_batches_seen) >= self.scale_fit_batches or not mask.any(0).all():
             return
         w = mask.to(residual.dtype)[..., None]
         sq = (residual.detach().pow(2) * w).sum(0) / w.sum(0)
         n = self.scale_batches_seen.to(sq.dtype)
         self.residual_sq_mean.copy_((self.residual_sq_mean * n + sq) / (n + 1))
+        if self.delta_cond_dim:
+            self.delta_sq_mean.copy_((self.delta_sq_mean * n + delta_cond.detach().pow(2).mean(0)) / (n + 1))
+            self.delta_scale.copy_(self.delta_sq_mean.sqrt().clamp_min(1e-6))
         self.scale_batches_seen += 1
         self.residual_scale.copy_(self.residual_sq_mean.sqrt().clamp_min(self.min_scale))
 
@@ -254,7 +288,9 @@ class PoseTrajectoryDiffusion(nn.Module):
 
     # Conditioning ----------------------------------------------------------------------------------------
 
-    def _condition(self, history: Tensor, extra_cond: Tensor | None, noisy: Tensor) -> Tensor:
+    def _condition(
+        self, history: Tensor, extra_cond: Tensor | None, noisy: Tensor, delta_cond: Tensor | None = None
+    ) -> Tensor:
         velocity = self.residuals(history[:, -1:], history[:, -2:-1])[:, 0] / self.residual_scale[0]
         parts = [history[..., :3].flatten(1), quat_canonical(history[..., 3:]).flatten(1), velocity]
         if self.noise_flag:
@@ -266,6 +302,13 @@ class PoseTrajectoryDiffusion(nn.Module):
                     f"the pose model needs an extra condition of shape (B, {self.extra_cond_dim}), got {got}."
                 )
             parts.append(extra_cond)
+        if self.delta_cond_dim:
+            if delta_cond is None or delta_cond.shape != (history.shape[0], self.delta_cond_dim):
+                got = None if delta_cond is None else tuple(delta_cond.shape)
+                raise ValueError(
+                    f"the pose model needs a delta condition of shape (B, {self.delta_cond_dim}), got {got}."
+                )
+            parts.append(delta_cond / self.delta_scale)
         return torch.cat(parts, dim=-1)
 
     def _check_history(self, history: Tensor) -> None:
@@ -291,8 +334,10 @@ class PoseTrajectoryDiffusion(nn.Module):
         future_mask: Tensor | None = None,
         extra_cond: Tensor | None = None,
         repeats: int = 1,
+        delta_cond: Tensor | None = None,
     ) -> Tensor:
-        """eq:traj_loss: MSE between injected and predicted noise over the valid future steps.
+        """eq:traj_loss: MSE between the injected noise (or, with prediction_type "sample", the clean
+        scaled residual) and the denoiser's prediction, over the valid future steps.
 
         Args:
             history: (B, h, 7) past poses, target frame.
@@ -300,6 +345,7 @@ class PoseTrajectoryDiffusion(nn.Module):
             future_mask: (B, H) bool, True where the future pose exists (False past the episode's end:
                 those entries are excluded from the loss and from the scale fit). None: all valid.
             extra_cond: (B, extra_cond_dim) when the model was built with one.
+            delta_cond: (B, delta_cond_dim) when the model was built with one.
             repeats: Draws of diffusion step, noise (and history noise) per sample: more signal per batch
                 for a model whose inputs are tiny.
         """
@@ -308,6 +354,7 @@ class PoseTrajectoryDiffusion(nn.Module):
             history, future = history.repeat_interleave(repeats, 0), future.repeat_interleave(repeats, 0)
             future_mask = None if future_mask is None else future_mask.repeat_interleave(repeats, 0)
             extra_cond = None if extra_cond is None else extra_cond.repeat_interleave(repeats, 0)
+            delta_cond = None if delta_cond is None else delta_cond.repeat_interleave(repeats, 0)
         if self.training:
             history, noisy = self._noisy_history(history)
         else:
@@ -319,13 +366,13 @@ class PoseTrajectoryDiffusion(nn.Module):
         )
         raw = self.residuals(future, self.reference(history))
         if self.training:
-            self._fit_scale(raw, mask)
+            self._fit_scale(raw, mask, delta_cond)
         x0 = raw / self.residual_scale
-        cond = self._condition(history, extra_cond, noisy)
+        cond = self._condition(history, extra_cond, noisy, delta_cond)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (x0.shape[0],), device=x0.device)
         pred = self.denoiser(self.scheduler.add_noise(x0, noise, t), t, global_cond=cond)
-        err = (pred - noise).pow(2).mean(-1)
+        err = (pred - (noise if self.prediction_type == "epsilon" else x0)).pow(2).mean(-1)
         weight = mask.to(err.dtype)
         return (err * weight).sum() / weight.sum().clamp_min(1.0)
 
@@ -337,6 +384,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         generator: torch.Generator | None = None,
         extra_cond: Tensor | None = None,
         noisy_history: bool = False,
+        delta_cond: Tensor | None = None,
     ) -> Tensor:
         """(B, H, 7) future poses (unit, sign-canonical quaternions) from a (B, h, 7) history by DDIM.
 
@@ -347,7 +395,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         """
         self._check_history(history)
         flag = torch.full((history.shape[0],), noisy_history, dtype=torch.bool, device=history.device)
-        cond = self._condition(history, extra_cond, flag)
+        cond = self._condition(history, extra_cond, flag, delta_cond)
         shape = (history.shape[0], self.horizon, RESIDUAL_DIM)
         x = (
             noise[..., :RESIDUAL_DIM]
