@@ -266,7 +266,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         sq = (residual.detach().pow(2) * w).sum(0) / w.sum(0)
         n = self.scale_batches_seen.to(sq.dtype)
         self.residual_sq_mean.copy_((self.residual_sq_mean * n + sq) / (n + 1))
-        if self.delta_cond_dim:
+        if self.delta_cond_dim and delta_cond is not None:  # None: `_condition` names the missing input
             self.delta_sq_mean.copy_((self.delta_sq_mean * n + delta_cond.detach().pow(2).mean(0)) / (n + 1))
             self.delta_scale.copy_(self.delta_sq_mean.sqrt().clamp_min(1e-6))
         self.scale_batches_seen += 1
