@@ -186,6 +186,7 @@ def test_an_interrupted_cell_resumes_from_its_latest_checkpoint(tmp_path):
         saved_training_step,
         training_seconds,
     )
+    from lerobot_affordtraj.configuration_affordtraj import LEGACY_FIELD_VALUES, AffordTrajConfig
 
     cell = tmp_path / "seed0"
     assert saved_training_step(cell, 2400, 0, 32) == 0
@@ -194,6 +195,16 @@ def test_an_interrupted_cell_resumes_from_its_latest_checkpoint(tmp_path):
     assert saved_training_step(cell, 1200, 0, 32) == 0  # other steps, seed or batch: not this cell's
     assert saved_training_step(cell, 2400, 1, 32) == 0 and saved_training_step(cell, 2400, 0, 64) == 0
     assert saved_training_step(cell, 2400, 0, 32, "sample") == 0  # an epsilon training is not a sample one
+    state = json.loads((cell / "train/checkpoints/last/pretrained_model/train_config.json").read_text())
+    for policy, resumes in (
+        ({"conditioning": "full"}, False),  # a pose model trained before today's pose-model defaults
+        ({"conditioning": "dp3"}, True),  # no pose model: those options do not matter
+        ({"conditioning": "full", **{f: getattr(AffordTrajConfig(), f) for f in LEGACY_FIELD_VALUES}}, True),
+    ):
+        (cell / "train/checkpoints/last/pretrained_model/train_config.json").write_text(
+            json.dumps({**state, "policy": policy})
+        )
+        assert saved_training_step(cell, 2400, 0, 32) == (400 if resumes else 0), policy
     _checkpoint(cell, 800)
     at_2400 = _checkpoint(cell, 2400)
     assert saved_training_step(cell, 2400, 0, 32) == 2400

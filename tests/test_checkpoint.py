@@ -304,3 +304,32 @@ def test_pose_prediction_type_is_stored_and_old_checkpoints_keep_epsilon(synthet
     old = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
     assert old.model.pose_model.prediction_type == "epsilon" == old.config.pose_prediction_type
     assert old.model.pose_model.scheduler.config.prediction_type == "epsilon"
+
+
+def test_fields_a_checkpoint_predates_load_with_the_values_it_was_trained_with(synthetic_dataset, tmp_path):
+    """A `config.json` saved before a field existed loads with the value it was trained with
+    (`LEGACY_FIELD_VALUES`), not today's default: directly, and as `lerobot-eval --policy.path` does (the
+    config parsed with today's defaults first). The state-velocity condition would otherwise build a wider
+    pose denoiser than the weights."""
+    import json
+
+    from lerobot.configs import PreTrainedConfig
+
+    from lerobot_affordtraj.configuration_affordtraj import LEGACY_FIELD_VALUES
+
+    policy, _, _ = make_tiny_policy(synthetic_dataset, **LEGACY_FIELD_VALUES)
+    policy.save_pretrained(tmp_path)
+    saved = json.loads((tmp_path / "config.json").read_text())
+    for name in LEGACY_FIELD_VALUES:
+        del saved[name]
+    (tmp_path / "config.json").write_text(json.dumps(saved))
+    parsed = PreTrainedConfig.from_pretrained(tmp_path)
+    assert parsed.pose_condition_on_state_velocity  # today's default, wrong for these weights
+    for config in (None, parsed):
+        old = AffordTrajPolicy.from_pretrained(tmp_path, config=config, strict=True)
+        assert {k: getattr(old.config, k) for k in LEGACY_FIELD_VALUES} == LEGACY_FIELD_VALUES
+        assert old.model.pose_model.prediction_type == "epsilon"
+    new, _, _ = make_tiny_policy(synthetic_dataset)  # today's defaults survive a save and load
+    new.save_pretrained(tmp_path / "new")
+    loaded = AffordTrajPolicy.from_pretrained(tmp_path / "new", strict=True)
+    assert loaded.config.pose_condition_on_state_velocity and loaded.config.pose_loss_repeats == 16

@@ -20,12 +20,17 @@ import shutil
 import subprocess
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from .configuration_affordtraj import METHOD_NAMES
+from .configuration_affordtraj import (
+    CONDITIONING_MODES,
+    LEGACY_FIELD_VALUES,
+    METHOD_NAMES,
+    AffordTrajConfig,
+)
 from .fast_dataset import ENV_VAR
 from .progress import ANCHOR_FALLBACK_EVENT, EMPTY_CLOUD_EVENT, LOG_INTERVAL_S
 from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
@@ -440,8 +445,8 @@ def saved_training_step(
     cell_dir: Path, steps: int, seed: int, batch_size: int, prediction_type: str = "epsilon"
 ) -> int:
     """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
-    none or its `train_config.json` has other steps, seed, batch size or prediction type (then the cell
-    starts afresh).
+    none or its `train_config.json` has other steps, seed, batch size, prediction type or pose-model options
+    (then the cell starts afresh).
 
     LeRobot points `checkpoints/last` at a checkpoint only after writing it whole, so the step it names was
     saved completely, with its optimizer, scheduler and RNG state.
@@ -453,10 +458,22 @@ def saved_training_step(
     except (OSError, ValueError, KeyError, TypeError):
         return 0
     saved = (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size"))
-    saved_type = (cfg.get("policy") or {}).get("prediction_type", KEY_DEFAULTS["prediction_type"])
-    if saved != (steps, seed, batch_size) or saved_type != prediction_type:
+    policy = cfg.get("policy") or {}
+    saved_type = policy.get("prediction_type", KEY_DEFAULTS["prediction_type"])
+    if saved != (steps, seed, batch_size) or saved_type != prediction_type or _other_pose_model(policy):
         return 0
     return min(step, steps)
+
+
+def _other_pose_model(policy: dict) -> bool:
+    """Whether a checkpoint's saved policy config has a pose model trained otherwise than today's defaults
+    would train it (a field it predates counts with the value it was trained with): such a cell is not
+    resumed across the change, its training starts afresh."""
+    spec = CONDITIONING_MODES.get(policy.get("conditioning"))
+    if spec is None or not spec.has_pose_model:
+        return False
+    defaults = {f.name: f.default for f in fields(AffordTrajConfig) if f.name in LEGACY_FIELD_VALUES}
+    return any(policy.get(name, old) != defaults[name] for name, old in LEGACY_FIELD_VALUES.items())
 
 
 def _bar_seconds(log: str, steps: int) -> float | None:

@@ -13,6 +13,8 @@ from safetensors import SafetensorError, safe_open
 POLICY_TYPE = "affordtraj"
 WEIGHTS = "model.safetensors"
 CONFIG = "config.json"
+#: `from_pretrained` keyword arguments that say how to fetch a Hub checkpoint's files.
+HUB_KWARGS = ("revision", "cache_dir", "token", "local_files_only", "force_download", "proxies")
 
 
 def read_json(path: Path, what: str) -> dict:
@@ -98,3 +100,20 @@ def check_checkpoint_dir(name: str | Path, need_config: bool = True) -> Path | N
     for file in sorted(path.glob("policy_*processor*.json")):
         read_json(file, "processor pipeline")
     return path
+
+
+def saved_config_fields(name: str | Path, **hub_kwargs) -> set[str]:
+    """The field names a checkpoint's `config.json` holds: a local `pretrained_model` folder, or a Hub repo id
+    (its config.json through `huggingface_hub`, as LeRobot fetches it; `hub_kwargs`: revision, cache_dir,
+    token, local_files_only, force_download, proxies)."""
+    path = Path(name).expanduser()
+    if path.is_dir():
+        file = path / CONFIG
+    else:
+        from huggingface_hub import hf_hub_download
+
+        file = hf_hub_download(
+            repo_id=str(name), filename=CONFIG, **{k: v for k, v in hub_kwargs.items() if k in HUB_KWARGS}
+        )
+    config = read_json(Path(file), "policy config")
+    return set(config) if isinstance(config, dict) else set()

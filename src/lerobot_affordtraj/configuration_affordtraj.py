@@ -93,6 +93,14 @@ CONDITIONING_MODES: dict[str, ConditioningSpec] = {
 }
 #: What the action model's U-Net predicts: the noise (the paper's equations) or the clean sequence (DP3).
 PREDICTION_TYPES = ("epsilon", "sample")
+#: Values of the fields added after the first released checkpoints, as those checkpoints were trained with.
+#: A checkpoint whose `config.json` lacks a field gets this value when loaded, not today's default (which
+#: may build another network: the state-velocity condition widens the pose denoiser's input).
+LEGACY_FIELD_VALUES: dict[str, object] = {
+    "pose_prediction_type": "epsilon",
+    "pose_condition_on_state_velocity": False,
+    "pose_loss_repeats": 4,
+}
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
     "dp3": "DP3",
@@ -181,8 +189,8 @@ class AffordTrajConfig(PreTrainedConfig):
             option used "velocity" and keep it when loaded (docs/pose_model.md).
         pose_prediction_type: What the pose denoiser predicts: "epsilon" (the injected noise, the paper's
             loss) or "sample" (the clean scaled residual; no 1/sqrt(alpha_bar) amplification of its error
-            at high noise). Checkpoints saved before this option predicted the noise and keep it when
-            loaded (docs/pose_model.md).
+            at high noise; the default, measured better on four tasks). Checkpoints saved before this
+            option predicted the noise and keep it when loaded (docs/pose_model.md).
         pose_down_dims: Channel widths of the pose-trajectory U-Net ("unet").
         pose_step_embed_dim: Step-embedding width of the pose-trajectory denoiser.
         pose_mlp_hidden_dim: Width of the pose MLP's residual blocks ("mlp").
@@ -195,7 +203,8 @@ class AffordTrajConfig(PreTrainedConfig):
         pose_condition_on_state_velocity: Also condition the pose model on the robot state's last
             increment, scaled to unit RMS on the first training batches: the gripper's velocity, which
             a touched object follows; as a difference of two normalized states it is too small for the
-            network to read precisely. Needs n_obs_steps >= 2 (docs/pose_model.md).
+            network to read precisely. Needs n_obs_steps >= 2 (docs/pose_model.md). A step beyond the
+            paper, like `pose_condition_on_state`; checkpoints saved before this option load without it.
         pose_clip_sample_range: Clip of the pose model's x0 estimate at each DDIM step (its residuals
             have unit RMS on the training data).
         pose_scale_fit_batches: Training batches whose residual RMS fixes the pose model's scales.
@@ -211,7 +220,7 @@ class AffordTrajConfig(PreTrainedConfig):
             the latent Gaussian: a central, not a random, sample of the future) or "seeded" (a fixed
             draw from `pose_noise_seed`). Either way tau is a deterministic function of the history.
         pose_loss_repeats: Diffusion steps and noises drawn per training sample for the pose loss (the
-            pose model's inputs are tiny, so this is a cheap larger batch).
+            pose model's inputs are tiny, so this is a cheap larger batch; 4 before the pose-model sweep).
         pose_loss_weight: Weight of the pose-trajectory loss added to the action loss (both models
             train in the same `lerobot-train` run).
         pose_noise_seed: Seed of the pose model's initial DDIM noise at inference with
@@ -299,14 +308,14 @@ class AffordTrajConfig(PreTrainedConfig):
     # Pose-trajectory diffusion model ("traj", "spot" and "full").
     pose_denoiser: str = "mlp"
     pose_rotation_reference: str = "hold"
-    pose_prediction_type: str = "epsilon"
+    pose_prediction_type: str = "sample"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
     pose_mlp_hidden_dim: int = 256
     pose_mlp_num_blocks: int = 3
     pose_num_inference_steps: int = 10
     pose_condition_on_state: bool = True
-    pose_condition_on_state_velocity: bool = False
+    pose_condition_on_state_velocity: bool = True
     pose_clip_sample_range: float = 5.0
     pose_scale_fit_batches: int = 20
     pose_history_noise_mm: float = 2.0
@@ -315,7 +324,7 @@ class AffordTrajConfig(PreTrainedConfig):
     pose_tracked_history: bool = False
     pose_initial_noise: str = "zero"
     pose_loss_weight: float = 1.0
-    pose_loss_repeats: int = 4
+    pose_loss_repeats: int = 16
     pose_noise_seed: int = 0
 
     # Anchor contact point at inference (the `affordtraj_anchor` preprocessor step).

@@ -13,7 +13,7 @@ from lerobot.policies.pretrained import PreTrainedPolicy
 from lerobot.policies.utils import populate_queues
 from torch import Tensor, nn
 
-from .configuration_affordtraj import AffordTrajConfig
+from .configuration_affordtraj import LEGACY_FIELD_VALUES, AffordTrajConfig
 from .constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
@@ -76,10 +76,22 @@ class AffordTrajPolicy(PreTrainedPolicy):
     def from_pretrained(cls, pretrained_name_or_path, *, config=None, **kwargs):
         """LeRobot's loader, after `checkpoint_files.check_checkpoint_dir` has checked a local directory: a
         missing directory, a malformed `config.json`, another policy type or a truncated safetensors file is
-        reported by its path instead of as a Hub lookup or a raw library error."""
-        from .checkpoint_files import check_checkpoint_dir
+        reported by its path instead of as a Hub lookup or a raw library error. A field the checkpoint's
+        `config.json` predates gets the value it was trained with (`LEGACY_FIELD_VALUES`), also over a
+        `config` parsed with today's defaults (`lerobot-eval --policy.path` parses before loading)."""
+        from lerobot.configs import PreTrainedConfig
+
+        from .checkpoint_files import HUB_KWARGS, check_checkpoint_dir, saved_config_fields
 
         check_checkpoint_dir(pretrained_name_or_path, need_config=config is None)
+        hub = {k: v for k, v in kwargs.items() if k in HUB_KWARGS}
+        if config is None:
+            config = PreTrainedConfig.from_pretrained(pretrained_name_or_path, **hub)
+        # Fields the checkpoint predates take the values it was trained with, not today's defaults.
+        saved = saved_config_fields(pretrained_name_or_path, **hub)
+        for name, value in LEGACY_FIELD_VALUES.items():
+            if name not in saved:
+                setattr(config, name, value)
         policy = super().from_pretrained(pretrained_name_or_path, config=config, **kwargs)
         pose_model = policy.model.pose_model
         if pose_model is not None:  # the weights know how their pose model was trained (older checkpoints)
