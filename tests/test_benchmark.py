@@ -256,3 +256,18 @@ def test_a_record_from_before_prediction_type_is_an_epsilon_cell(tmp_path, capsy
         )
     sample = cell_key("PushCube-v1", "dp3", 0, replace(settings, prediction_type="sample"))
     assert sample != {**old, "prediction_type": "epsilon"}
+
+
+def test_a_demo_set_of_another_size_is_refused_not_cut_or_used_whole(tmp_path):
+    """A demos directory generated for another `--num_demos` is an error naming both counts: more demos would
+    otherwise train on all of them, fewer cannot be extended without mixing generations."""
+    from lerobot_affordtraj.benchmark import ensure_demos
+
+    meta = tmp_path / "demos" / "pushcube" / "meta"
+    meta.mkdir(parents=True)
+    (meta / "affordtraj_demos.json").write_text(json.dumps({"demo_seeds": [0, 1, 2]}))
+    for wanted in (2, 4):
+        with pytest.raises(
+            ValueError, match=f"holds 3 demos, this run needs {wanted}: use another --output_dir"
+        ):
+            ensure_demos("PushCube-v1", tmp_path / "demos", wanted)

@@ -331,10 +331,10 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
     meta_path = data / "meta" / "affordtraj_demos.json"
     if meta_path.exists():
         meta = json.loads(meta_path.read_text())
-        if len(meta["demo_seeds"]) < num_demos:
+        if len(meta["demo_seeds"]) != num_demos:  # more would train on all of them, silently
             raise ValueError(
-                f"{data} holds {len(meta['demo_seeds'])} demos, the cell needs {num_demos}: use another "
-                "--output_dir (the benchmark never mixes demo sets)."
+                f"{data} holds {len(meta['demo_seeds'])} demos, this run needs {num_demos}: use another "
+                "--output_dir (a demo set is never extended, cut or mixed)."
             )
     else:
         for path in (data, Path(f"{data}_memory"), Path(f"{data}_planner")):
