@@ -271,3 +271,44 @@ def test_a_demo_set_of_another_size_is_refused_not_cut_or_used_whole(tmp_path):
             ValueError, match=f"holds 3 demos, this run needs {wanted}: use another --output_dir"
         ):
             ensure_demos("PushCube-v1", tmp_path / "demos", wanted)
+
+
+def test_trajectory_source_variants_are_cells_of_their_own_compared_paired(tmp_path):
+    """`--trajectory_training_source` is a key field with its own cell folder, refused for methods without a
+    pose model; `--compare` sets a cell's variants side by side, McNemar-paired against ground truth."""
+    from lerobot_affordtraj.benchmark import (
+        BenchmarkSettings,
+        cell_dir_name,
+        cell_key,
+        compare_variants,
+        run_benchmark,
+        train_command,
+    )
+
+    noised = BenchmarkSettings(trajectory_training_source="noised")
+    assert (
+        cell_dir_name("full", BenchmarkSettings()) == "full"
+        and cell_dir_name("full", noised) == "full-noised"
+    )
+    assert cell_key("PushCube-v1", "full", 0, noised)["trajectory_training_source"] == "noised"
+    meta = {"camera": "base_camera", "source_segmentation_id": 1}
+    cmd = train_command("PushCube-v1", "full", 0, 20, noised, tmp_path, tmp_path / "m", meta, tmp_path / "t")
+    assert "--policy.trajectory_training_source=noised" in cmd
+    with pytest.raises(ValueError, match=r"applies to the methods with a pose model .* not \['dp3'\]"):
+        run_benchmark(["PushCube-v1"], ["dp3", "full"], [0], noised, tmp_path, tmp_path / "r.jsonl")
+
+    gt = _record("PushCube-v1", "full", 0, [True] * 6 + [False] * 4)
+    variants = [
+        gt,  # written before the field existed: ground truth
+        {**_record("PushCube-v1", "full", 0, [True] * 10), "trajectory_training_source": "noised"},
+        {**_record("PushCube-v1", "full", 0, [False] * 10), "trajectory_training_source": "predicted"},
+        _record("PushCube-v1", "dp3", 0, [True] * 10),  # one variant only: not in the table
+    ]
+    text = compare_variants(variants, "trajectory_training_source", tmp_path).read_text()
+    assert "| PushCube-v1 | AffordTrajDP | 0 | ground_truth | 6/10 | [31.3, 83.2] % | — | — | — | — |" in text
+    assert (
+        "| PushCube-v1 | AffordTrajDP | 0 | noised | 10/10 | [72.2, 100.0] % | 10 | 4 | 0 | 0.125 |" in text
+    )
+    assert "| predicted | 0/10 |" in text and "DP3" not in text
+    with pytest.raises(ValueError, match="nothing to compare"):
+        compare_variants([gt], "trajectory_training_source", tmp_path)

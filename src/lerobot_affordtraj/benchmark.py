@@ -29,6 +29,7 @@ from .configuration_affordtraj import (
     CONDITIONING_MODES,
     LEGACY_FIELD_VALUES,
     METHOD_NAMES,
+    TRAJECTORY_SOURCES,
     AffordTrajConfig,
 )
 from .fast_dataset import ENV_VAR
@@ -126,6 +127,9 @@ class BenchmarkSettings:
         prediction_type: The action model's `--policy.prediction_type`: "sample" (DP3's; the CPU
             protocol's) or "epsilon" (the paper's). At 2400 small-preset steps the epsilon model samples
             StackCube actions no better than the mean action, the sample model fits them (docs/benchmark.md).
+        trajectory_training_source: `--policy.trajectory_training_source` of the methods with a pose model
+            (traj, spot, full): the trajectory the action model trains on, "ground_truth", "noised" or
+            "predicted". Another than "ground_truth" puts the cell in `cells/<task>/<method>-<source>`.
     """
 
     num_demos: int | None = None
@@ -140,6 +144,7 @@ class BenchmarkSettings:
     checkpoint_every: int = 400
     eval_chunk: int = 10
     prediction_type: str = "sample"
+    trajectory_training_source: str = "ground_truth"
 
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
@@ -163,11 +168,27 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "batch_size": settings.batch_size,
         "anchor_mode": settings.anchor_mode,
         "prediction_type": settings.prediction_type,
+        "trajectory_training_source": settings.trajectory_training_source,
     }
 
 
 #: The value a key field of `cell_key` had in records written before the field existed.
-KEY_DEFAULTS = {"prediction_type": "epsilon"}
+KEY_DEFAULTS = {"prediction_type": "epsilon", "trajectory_training_source": "ground_truth"}
+#: Key fields `--report` shows one value of per table (the others are other protocols, or variants that
+#: `--compare` sets side by side).
+REPORT_FILTERS = ("prediction_type", "trajectory_training_source")
+
+
+def record_value(record: dict, name: str):
+    """A key field of a record, with the value it had before the field existed."""
+    return record.get(name, KEY_DEFAULTS.get(name))
+
+
+def cell_dir_name(method: str, settings: BenchmarkSettings) -> str:
+    """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source when it
+    is not the default (so variants of one method never share, and never delete, each other's checkpoints)."""
+    source = settings.trajectory_training_source
+    return method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
 
 
 def record_prediction_type(record: dict) -> str:
@@ -409,6 +430,7 @@ def train_command(
         f"--policy.anchor_target_segmentation_ids=[{meta['source_segmentation_id']}]",
         f"--policy.anchor_mode={settings.anchor_mode}",
         f"--policy.prediction_type={settings.prediction_type}",
+        f"--policy.trajectory_training_source={settings.trajectory_training_source}",
         "--policy.push_to_hub=false",
         "--wandb.enable=false",
     ]
@@ -442,11 +464,16 @@ CHUNK_SECONDS_FILE = "wall_seconds.txt"
 
 
 def saved_training_step(
-    cell_dir: Path, steps: int, seed: int, batch_size: int, prediction_type: str = "epsilon"
+    cell_dir: Path,
+    steps: int,
+    seed: int,
+    batch_size: int,
+    prediction_type: str = "epsilon",
+    trajectory_training_source: str = "ground_truth",
 ) -> int:
     """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
-    none or its `train_config.json` has other steps, seed, batch size, prediction type or pose-model options
-    (then the cell starts afresh).
+    none or its `train_config.json` has other steps, seed, batch size, prediction type, trajectory source or
+    pose-model options (then the cell starts afresh).
 
     LeRobot points `checkpoints/last` at a checkpoint only after writing it whole, so the step it names was
     saved completely, with its optimizer, scheduler and RNG state.
@@ -460,7 +487,13 @@ def saved_training_step(
     saved = (cfg.get("steps"), cfg.get("seed"), cfg.get("batch_size"))
     policy = cfg.get("policy") or {}
     saved_type = policy.get("prediction_type", KEY_DEFAULTS["prediction_type"])
-    if saved != (steps, seed, batch_size) or saved_type != prediction_type or _other_pose_model(policy):
+    source = policy.get("trajectory_training_source", KEY_DEFAULTS["trajectory_training_source"])
+    if (
+        saved != (steps, seed, batch_size)
+        or saved_type != prediction_type
+        or source != trajectory_training_source
+        or _other_pose_model(policy)
+    ):
         return 0
     return min(step, steps)
 
@@ -515,7 +548,14 @@ def train_cell(
 ) -> tuple[str, float | None, int]:
     """Run, resume or reuse one cell's training; return (this and earlier runs' log text, training
     seconds, the step it resumed from: 0 for a fresh start, `steps` when it had finished)."""
-    saved = saved_training_step(cell_dir, steps, seed, settings.batch_size, settings.prediction_type)
+    saved = saved_training_step(
+        cell_dir,
+        steps,
+        seed,
+        settings.batch_size,
+        settings.prediction_type,
+        settings.trajectory_training_source,
+    )
     log_path = cell_dir / "train.log"
     if saved == steps:
         logger.warning("%s: reusing its finished training", cell_dir)
@@ -617,7 +657,7 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
     (`training_resumed_from`: 0 = trained in one run) and how many evaluation chunks were reused.
     """
     values = resolve(task, settings)
-    cell_dir = output_dir / "cells" / task_name(task) / method / f"seed{seed}"
+    cell_dir = output_dir / "cells" / task_name(task) / cell_dir_name(method, settings) / f"seed{seed}"
     timings = {}
     t0 = time.perf_counter()
     data, memory_path, meta = ensure_demos(task, output_dir / "demos", values["num_demos"])
@@ -677,7 +717,7 @@ def run_benchmark(
     """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it
     finishes."""
     from .affordance.anchor import ANCHOR_MODES
-    from .configuration_affordtraj import CONDITIONING_MODES, PREDICTION_TYPES
+    from .configuration_affordtraj import PREDICTION_TYPES
 
     for task in tasks:
         if task not in TASKS:
@@ -690,9 +730,16 @@ def run_benchmark(
     for name, value, known in (
         ("prediction_type", settings.prediction_type, PREDICTION_TYPES),
         ("anchor_mode", settings.anchor_mode, ANCHOR_MODES),
+        ("trajectory_training_source", settings.trajectory_training_source, TRAJECTORY_SOURCES),
     ):
         if value not in known:
             raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")
+    no_pose = [m for m in methods if not CONDITIONING_MODES[m].has_pose_model]
+    if settings.trajectory_training_source != KEY_DEFAULTS["trajectory_training_source"] and no_pose:
+        raise ValueError(
+            f"--trajectory_training_source={settings.trajectory_training_source!r} applies to the methods "
+            f"with a pose model (traj, spot, full), not {no_pose}: run those apart."
+        )
     fields_ = cell_key(tasks[0], methods[0], 0, settings)
     keys = [{k: r.get(k, KEY_DEFAULTS.get(k)) for k in fields_} for r in load_records(results)]
     cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
@@ -830,3 +877,64 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
     ax.legend(fontsize=8, ncol=min(len(methods), 4))
     png = save_figure(fig, out_dir / "benchmark.png")
     return md, png
+
+
+def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
+    """`compare_<field>.md` in `out_dir`: for each cell (task, method, training seed, evaluation seeds and
+    every other key field alike) run with several values of the key field `field`, each value's successes
+    with its Wilson interval and, against the field's default setting, the paired exact McNemar test on the
+    evaluation seeds both share. E.g. `field="trajectory_training_source"`: ground_truth vs noised vs
+    predicted."""
+    if not records:
+        raise ValueError("no benchmark records to compare (run some cells first).")
+    if field not in KEY_DEFAULTS:
+        raise ValueError(f"--compare={field!r}: choose a varied key field, one of {sorted(KEY_DEFAULTS)}.")
+    reference = getattr(BenchmarkSettings(), field)  # today's default
+    groups: dict[tuple, dict] = {}
+    for r in records:
+        rest = tuple(
+            (k, record_value(r, k))
+            for k in cell_key(r["task"], r["method"], 0, BenchmarkSettings())
+            if k != field
+        )
+        groups.setdefault(rest, {})[record_value(r, field)] = r
+    header = (
+        f"| task | method | training seed | `{field}` | successes | 95 % Wilson | paired episodes "
+        f"| only this succeeds | only {reference} succeeds | p |"
+    )
+    lines = [header, "|---" * 10 + "|"]
+    for rest, by_value in groups.items():
+        if len(by_value) < 2:
+            continue
+        key = dict(rest)
+        base = by_value.get(reference)
+        for value in [reference] + sorted(v for v in by_value if v != reference):
+            r = by_value.get(value)
+            if r is None:
+                continue
+            lo, hi = r["wilson95"]
+            if base is not None and r is not base:
+                shared = sorted(set(r["per_seed"]) & set(base["per_seed"]), key=int)
+                only_r, only_b, p = mcnemar_exact(
+                    [r["per_seed"][s] for s in shared], [base["per_seed"][s] for s in shared]
+                )
+                paired = f"{len(shared)} | {only_r} | {only_b} | {p:.3g}"
+            else:
+                paired = "— | — | — | —"
+            name = METHOD_NAMES.get(key["method"], key["method"])
+            lines.append(
+                f"| {key['task']} | {name} | {key['train_seed']} | {value} | "
+                f"{r['successes']}/{r['episodes']} | [{100 * lo:.1f}, {100 * hi:.1f}] % | {paired} |"
+            )
+    if len(lines) == 2:
+        raise ValueError(f"no cell was run with more than one `{field}` value (nothing to compare).")
+    seeds = sorted({int(s) for r in records for s in r["per_seed"]})
+    legend = (
+        f"Evaluation seeds {seeds[0]}-{seeds[-1]}; p: exact McNemar on the seeds both runs share, against "
+        f"`{field}={reference}`."
+    )
+    lines += ["", legend]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"compare_{field}.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

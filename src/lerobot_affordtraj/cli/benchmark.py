@@ -20,7 +20,15 @@ from pathlib import Path
 
 import draccus
 
-from ..benchmark import BenchmarkSettings, load_records, record_prediction_type, report, run_benchmark
+from ..benchmark import (
+    REPORT_FILTERS,
+    BenchmarkSettings,
+    compare_variants,
+    load_records,
+    record_value,
+    report,
+    run_benchmark,
+)
 from .help_text import documented
 
 
@@ -28,8 +36,8 @@ from .help_text import documented
 @dataclass
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
-    batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk, prediction_type) and
-    which cells, where, and the report.
+    batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk, prediction_type,
+    trajectory_training_source) and which cells, where, and the report.
 
     Args:
         tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,
@@ -41,6 +49,8 @@ class BenchmarkConfig(BenchmarkSettings):
         results: The JSON-lines file of finished cells (default `<output_dir>/results.jsonl`).
         report: Render the report from `--results` instead of running cells.
         report_dir: Where `--report` writes `benchmark.md` and `benchmark.png` (default the results' folder).
+        compare: A key field (e.g. trajectory_training_source): write `compare_<field>.md`, each cell's
+            variants side by side with the paired McNemar test against the default, instead of running cells.
     """
 
     tasks: str = "PushCube-v1"
@@ -50,6 +60,7 @@ class BenchmarkConfig(BenchmarkSettings):
     results: str | None = None
     report: bool = False
     report_dir: str | None = None
+    compare: str | None = None
 
 
 def _split(value: str, name: str) -> list[str]:
@@ -61,15 +72,22 @@ def _split(value: str, name: str) -> list[str]:
 
 def run(cfg: BenchmarkConfig) -> None:
     results = Path(cfg.results) if cfg.results else Path(cfg.output_dir) / "results.jsonl"
+    out_dir = Path(cfg.report_dir) if cfg.report_dir else results.parent
+    if cfg.compare:
+        path = compare_variants(load_records(results), cfg.compare, out_dir)
+        print(path.read_text())
+        print(f"table: {path.resolve()}")
+        return
     if cfg.report:
         records = load_records(results)
-        shown = [r for r in records if record_prediction_type(r) == cfg.prediction_type]
+        shown = [r for r in records if all(record_value(r, k) == getattr(cfg, k) for k in REPORT_FILTERS)]
         if len(shown) < len(records):
+            this = " ".join(f"--{k}={getattr(cfg, k)}" for k in REPORT_FILTERS)
             print(
-                f"{len(records) - len(shown)} records of another prediction type left out (this table: "
-                f"--prediction_type={cfg.prediction_type})"
+                f"{len(records) - len(shown)} records of another protocol or variant left out "
+                f"(this table: {this})"
             )
-        md, png = report(shown, Path(cfg.report_dir) if cfg.report_dir else results.parent)
+        md, png = report(shown, out_dir)
         print(md.read_text())
         print(f"table: {md.resolve()}\nchart: {png.resolve()}")
         return
