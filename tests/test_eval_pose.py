@@ -120,3 +120,44 @@ def test_checkpoint_without_pose_model_is_refused(synthetic_dataset, tmp_path):
         PosePredictor(str(tmp_path / "ckpt"))
     with pytest.raises(ValueError, match="not a directory"):
         PosePredictor(str(tmp_path / "missing"))
+
+
+def test_summary_table_bolds_what_beats_both_and_lists_the_misses():
+    """`summary_table` (benchmarks/pose_table.py): the model's mean in bold only where both paired intervals
+    lie below 0; every (task, history, metric) it misses is listed with the k."""
+    from lerobot_affordtraj.pose_eval import summary_table
+
+    def cell(model, hold, cv, hi_hold, hi_cv):
+        m = lambda v: {"mean": v, "lo": v - 0.1, "hi": v + 0.1}
+        diff = lambda hi: {"mean": hi - 0.1, "lo": hi - 0.2, "hi": hi}
+        return {
+            "model": m(model),
+            "hold": m(hold),
+            "constant_velocity": m(cv),
+            "model-hold": diff(hi_hold),
+            "model-constant_velocity": diff(hi_cv),
+        }
+
+    evaluation = {
+        "results": {
+            "ground-truth": {
+                "moving": {
+                    "frames": 12,
+                    "translation_mm": {
+                        "k=1": cell(0.5, 8, 1.1, -7, -0.4),
+                        "k=2": cell(1.4, 16, 1.2, -14, 0.3),
+                    },
+                    "rotation_deg": {
+                        "k=1": cell(0.2, 0.3, 0.5, -0.05, -0.2),
+                        "k=2": cell(0.3, 0.4, 1, -0.1, -0.6),
+                    },
+                }
+            }
+        }
+    }
+    table, misses = summary_table({"PushCube": evaluation})
+    assert (
+        "| PushCube | ground-truth | 12 | **0.50** / 1.40 | 8.00 / 16.00 | 1.10 / 1.20 | **0.20** / **0.30** "
+        in table
+    )
+    assert misses == ["PushCube, ground-truth history, translation_mm: not at k=2"]

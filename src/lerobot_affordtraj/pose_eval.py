@@ -226,3 +226,46 @@ def per_step_curves(errors: list[EpisodeErrors], horizon: int, metric: str = "tr
             warnings.simplefilter("ignore", RuntimeWarning)
             out[p] = np.nanmean(stack, axis=0)
     return out
+
+
+def _row(cells: dict, predictor: str, bold: bool = False) -> str:
+    values = []
+    for cell in cells.values():
+        text = f"{cell[predictor]['mean']:.2f}"
+        beats = all(cell[f"model-{p}"]["hi"] < 0 for p in TRIVIAL)
+        values.append(f"**{text}**" if bold and beats else text)
+    return " / ".join(values)
+
+
+def summary_table(evaluations: dict[str, dict], frame_set: str = "moving") -> tuple[str, list[str]]:
+    """One markdown table of several `affordtraj-eval-pose` results (task -> its `pose_eval.json`): per task
+    and history, the mean errors at k = 1..H of the model, hold-last and constant velocity on `frame_set`
+    frames, the model's entries in bold where it beats both (paired 95 % interval of the difference below 0).
+
+    Returns the table and the misses: one line per (task, history, metric) where the model does not beat
+    both at every k, with the k that it misses.
+    """
+    header = (
+        "| task | history | frames | translation (mm): model | hold-last | constant velocity "
+        "| rotation (°): model | hold-last | constant velocity |"
+    )
+    lines = [header, "|---" * 9 + "|"]
+    misses = []
+    for task, evaluation in evaluations.items():
+        for history, sets in evaluation["results"].items():
+            entry = sets[frame_set]
+            cols = []
+            for metric in ("translation_mm", "rotation_deg"):
+                cells = entry[metric]
+                cols += [
+                    _row(cells, "model", bold=True),
+                    _row(cells, "hold"),
+                    _row(cells, "constant_velocity"),
+                ]
+                missed = [
+                    k for k, cell in cells.items() if not all(cell[f"model-{p}"]["hi"] < 0 for p in TRIVIAL)
+                ]
+                if missed:
+                    misses.append(f"{task}, {history} history, {metric}: not at {', '.join(missed)}")
+            lines.append(f"| {task} | {history} | {entry['frames']} | " + " | ".join(cols) + " |")
+    return "\n".join(lines) + "\n", misses
