@@ -198,11 +198,16 @@ def main():
     )
     # The paper's pose sampler (its U-Net, 50 DDIM steps; the default before the MLP denoiser) beside ours.
     paper_pose = affordtraj_policy("small", "full", dev, pose_denoiser="unet", pose_num_inference_steps=50)
+    # Cheaper pose samplers (the eval-pose table judges their error: docs/pose_model.md, "Latency").
+    fewer = {n: affordtraj_policy("small", "full", dev, pose_num_inference_steps=n) for n in (5, 3)}
     chunk = interleaved(
         {
             "affordtraj": time_chunk(ours, "affordtraj", dev),
             "diffusion": time_chunk(theirs, "diffusion", dev),
             "affordtraj, pose U-Net x 50 DDIM": time_chunk(paper_pose, "affordtraj", dev),
+            **{
+                f"affordtraj, pose MLP x {n} DDIM": time_chunk(p, "affordtraj", dev) for n, p in fewer.items()
+            },
         },
         max(args.repeats, 10),
     )
@@ -214,6 +219,12 @@ def main():
         print(
             f"{name:10s}: train step {train[name] * 1e3:8.1f} ms   select_action per 8-action chunk "
             f"(10 action DDIM steps) {chunk[name] * 1e3:7.1f} ms"
+        )
+    for n in fewer:
+        other = f"affordtraj, pose MLP x {n} DDIM"
+        print(
+            f"{other}: select_action per 8-action chunk {chunk[other] * 1e3:7.1f} ms "
+            f"({chunk[other] / chunk['diffusion']:.2f}x diffusion)"
         )
     name = "affordtraj, pose U-Net x 50 DDIM"
     print(f"{name}: select_action per 8-action chunk {chunk[name] * 1e3:7.1f} ms")
