@@ -29,6 +29,7 @@ from .configuration_affordtraj import (
     CONDITIONING_MODES,
     LEGACY_FIELD_VALUES,
     METHOD_NAMES,
+    PREDICTION_TYPES,
     TRAJECTORY_SOURCES,
     AffordTrajConfig,
 )
@@ -189,11 +190,6 @@ def cell_dir_name(method: str, settings: BenchmarkSettings) -> str:
     is not the default (so variants of one method never share, and never delete, each other's checkpoints)."""
     source = settings.trajectory_training_source
     return method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
-
-
-def record_prediction_type(record: dict) -> str:
-    """The action model's prediction type a record's cell trained with."""
-    return record.get("prediction_type", KEY_DEFAULTS["prediction_type"])
 
 
 def load_records(path: Path) -> list[dict]:
@@ -717,7 +713,6 @@ def run_benchmark(
     """Every missing cell of tasks × methods × seeds, in that order; each record is appended as it
     finishes."""
     from .affordance.anchor import ANCHOR_MODES
-    from .configuration_affordtraj import PREDICTION_TYPES
 
     for task in tasks:
         if task not in TASKS:
@@ -786,7 +781,7 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
 
     if not records:
         raise ValueError("no benchmark records to report (run some cells first).")
-    types = sorted({record_prediction_type(r) for r in records})
+    types = sorted({record_value(r, "prediction_type") for r in records})
     if len(types) > 1:
         raise ValueError(
             f"the records mix prediction types {types}: one table is one protocol; report them apart "
