@@ -210,8 +210,12 @@ def summarize(errors: list[EpisodeErrors], horizon: int, n_boot: int = 2000, see
 def beats_trivial(summary: dict, frame_set: str = "moving", metric: str = "translation_mm") -> bool:
     """True when at every k the paired interval of model - trivial lies below 0 for both trivial
     predictors."""
-    cells = summary[frame_set][metric].values()
-    return all(cell[f"model-{p}"]["hi"] < 0 for cell in cells for p in TRIVIAL)
+    return all(cell_beats_trivial(cell) for cell in summary[frame_set][metric].values())
+
+
+def cell_beats_trivial(cell: dict) -> bool:
+    """True when at one k the paired interval of model - trivial lies below 0 for both trivial predictors."""
+    return all(cell[f"model-{p}"]["hi"] < 0 for p in TRIVIAL)
 
 
 def per_step_curves(errors: list[EpisodeErrors], horizon: int, metric: str = "translation_mm") -> dict:
@@ -232,8 +236,7 @@ def _row(cells: dict, predictor: str, bold: bool = False) -> str:
     values = []
     for cell in cells.values():
         text = f"{cell[predictor]['mean']:.2f}"
-        beats = all(cell[f"model-{p}"]["hi"] < 0 for p in TRIVIAL)
-        values.append(f"**{text}**" if bold and beats else text)
+        values.append(f"**{text}**" if bold and cell_beats_trivial(cell) else text)
     return " / ".join(values)
 
 
@@ -262,9 +265,7 @@ def summary_table(evaluations: dict[str, dict], frame_set: str = "moving") -> tu
                     _row(cells, "hold"),
                     _row(cells, "constant_velocity"),
                 ]
-                missed = [
-                    k for k, cell in cells.items() if not all(cell[f"model-{p}"]["hi"] < 0 for p in TRIVIAL)
-                ]
+                missed = [k for k, cell in cells.items() if not cell_beats_trivial(cell)]
                 if missed:
                     misses.append(f"{task}, {history} history, {metric}: not at {', '.join(missed)}")
             lines.append(f"| {task} | {history} | {entry['frames']} | " + " | ".join(cols) + " |")
