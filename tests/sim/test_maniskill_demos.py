@@ -117,8 +117,8 @@ def test_refuses_to_overwrite_and_unknown_tasks(pushcube):
         generate_demos("PushCube-v1", pushcube[0], num_demos=1)
     with pytest.raises(ValueError, match="Unknown ManiSkill task 'PullCube-v1'"):
         generate_demos("PullCube-v1", pushcube[0].parent / "pull", num_demos=1)
-    with pytest.raises(ValueError, match="planner always starts at seed 0"):
-        generate_demos("StackCube-v1", pushcube[0].parent / "stack", num_demos=1, seed=5)
+    with pytest.raises(ValueError, match="seed must be >= 0"):
+        generate_demos("StackCube-v1", pushcube[0].parent / "stack", num_demos=1, seed=-1)
 
 
 @pytest.mark.parametrize("suffix", ["", "_memory"])

@@ -50,10 +50,13 @@ def test_planned_plugcharger_demo_needs_no_conversion(tmp_path):
     from lerobot_affordtraj.sim.maniskill.demos import generate_demos
 
     root = tmp_path / "plugcharger"
-    report = generate_demos("PlugCharger-v1", root, num_demos=1)
+    # seed=3: the planner still starts at 0 (the pool is the same), only seeds >= 3 are recorded
+    report = generate_demos("PlugCharger-v1", root, num_demos=1, seed=3)
     assert report.planner["conversion"] == "none needed", report.planner
     assert not (tmp_path / "plugcharger_planner" / "convert.log").exists()
     assert report.succeeded == 1, report
+    seeds = json.loads((root / "meta" / "affordtraj_demos.json").read_text())["demo_seeds"]
+    assert len(seeds) == 1 and seeds[0] >= 3, seeds
     ds = LeRobotDataset("local/plugcharger", root=root)
     assert ds.meta.features[ACTION]["shape"] == (8,)
     assert ds.meta.features[ACTION]["names"] == [*(f"joint_{i}" for i in range(1, 8)), "gripper"]

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import draccus
 
-from ..sim.maniskill.tasks import ALL_TASKS, PLANNED_TASKS
+from ..sim.maniskill.tasks import ALL_TASKS
 from .help_text import documented
 
 
@@ -26,8 +26,9 @@ class DemosConfig:
     task: A ManiSkill task id, or "all" (every task, into <root>/<task>).
     num_demos: Successful demos per task (None: the paper's count, 30 or 50).
     root: Output dataset directory (must not exist); with task=all, the parent directory.
-    seed: First seed of the scripted tasks (demo i tries seed + i, skipping failures, all recorded); the
-        motion-planned tasks always start at 0 (ManiSkill's planner script).
+    seed: First seed. Scripted tasks: demo i tries seed + i, skipping failures, all recorded. Motion-planned
+        tasks: ManiSkill's planner always starts at 0, so it also plans every seed below `seed` (0.5-2.6 s
+        each) and only seeds >= seed are recorded: held-out demos are a later split of the same pool.
     num_points: Points per cloud.
     horizon: H of the future-pose / affordance-trajectory labels.
     """
@@ -49,8 +50,7 @@ def main(cfg: DemosConfig) -> None:
     reports = []
     for task in tasks:
         root = Path(cfg.root) / task.split("-")[0].lower() if cfg.task == "all" else Path(cfg.root)
-        seed = 0 if cfg.task == "all" and task in PLANNED_TASKS else cfg.seed
-        report = generate_demos(task, root, cfg.num_demos, seed, cfg.num_points, cfg.horizon)
+        report = generate_demos(task, root, cfg.num_demos, cfg.seed, cfg.num_points, cfg.horizon)
         if report.planner:
             print(
                 f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "

@@ -205,11 +205,14 @@ def demo_candidates(
         cap = spec.max_episode_steps
         return cap, ((s, solution, cap) for s in range(seed, seed + max_attempts))
     if spec.demonstrator == "planned":
-        if seed != 0:
-            raise ValueError(f"{task}: ManiSkill's motion planner always starts at seed 0; got seed={seed}.")
+        if seed < 0:
+            raise ValueError(f"{task}: seed must be >= 0; got seed={seed}.")
         t0 = time.perf_counter()
-        num_plans = min(int(np.ceil(num_demos / spec.planner_yield)) + 2, max_attempts)
+        # ManiSkill's planner always starts at seed 0: plan past `seed`, record only seeds >= seed (a later
+        # split of the same pool, e.g. held-out demos beside the training ones, which start at 0).
+        num_plans = seed + min(int(np.ceil(num_demos / spec.planner_yield)) + 2, max_attempts)
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
+        planned.actions = {s: a for s, a in planned.actions.items() if s >= seed}
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
         logger.info(
@@ -233,9 +236,10 @@ def generate_demos(
     """Write `<root>` (the demo dataset) and `<root>_memory` for `task`; return the report.
 
     Scripted tasks: seeds seed, seed + 1, ... are tried until `num_demos` succeed (at most `max_attempts`,
-    default 2 x num_demos). Planned tasks: enough successful plans (seeds from 0) to expect `num_demos`
-    after conversion and replay (the spec's `planner_yield`), at most `max_attempts`; each is recorded in
-    turn. Failed seeds are reported, never silently replaced.
+    default 2 x num_demos). Planned tasks: ManiSkill plans seeds 0, 1, ... until enough plans with seed >=
+    `seed` succeed to expect `num_demos` after conversion and replay (the spec's `planner_yield`; at most
+    `max_attempts` of them); those are recorded in turn and earlier seeds are not. Failed seeds are
+    reported, never silently replaced.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
