@@ -75,6 +75,7 @@ def main():
     ap.add_argument("--blocks", type=int, default=3, help="residual blocks of the MLP denoiser")
     ap.add_argument("--weight_decay", type=float, default=1e-6)
     ap.add_argument("--state_delta", type=int, default=0, help="condition on the state's last increment (1)")
+    ap.add_argument("--clip", type=float, default=5.0, help="x0 clip range of the DDIM steps (scale units)")
     args = ap.parse_args()
     torch.manual_seed(0)
 
@@ -113,6 +114,7 @@ def main():
         prediction_type=args.prediction,
         mlp_hidden_dim=args.hidden,
         mlp_num_blocks=args.blocks,
+        clip_sample_range=args.clip,
     )
     model.metres_per_unit.fill_(float(scale))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)

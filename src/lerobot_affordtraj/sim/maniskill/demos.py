@@ -212,14 +212,14 @@ def demo_candidates(
         # split of the same pool, e.g. held-out demos beside the training ones, which start at 0).
         num_plans = seed + min(int(np.ceil(num_demos / spec.planner_yield)) + 2, max_attempts)
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
-        planned.actions = {s: a for s, a in planned.actions.items() if s >= seed}
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
+        actions = {s: a for s, a in planned.actions.items() if s >= seed}
         logger.info(
             "%s: planner %s, conversion %s", task, report.planner["planner"], report.planner["conversion"]
         )
-        cap = max([spec.max_episode_steps, *(len(a) for a in planned.actions.values())])
-        return cap, ((s, ReplaySolution(a), len(a)) for s, a in sorted(planned.actions.items()))
+        cap = max([spec.max_episode_steps, *(len(a) for a in actions.values())])
+        return cap, ((s, ReplaySolution(a), len(a)) for s, a in sorted(actions.items()))
     raise AssertionError(f"{task}: unknown demonstrator {spec.demonstrator!r}")  # the spec validates it
 
 
