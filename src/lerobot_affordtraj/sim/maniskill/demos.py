@@ -211,6 +211,14 @@ def demo_candidates(
         # ManiSkill's planner always starts at seed 0: plan past `seed`, record only seeds >= seed (a later
         # split of the same pool, e.g. held-out demos beside the training ones, which start at 0).
         num_plans = seed + min(int(np.ceil(num_demos / spec.planner_yield)) + 2, max_attempts)
+        if seed:
+            logger.warning(
+                "%s: ManiSkill's planner starts at seed 0, so it plans %d seeds to record seeds >= %d "
+                "(about 0.5-3 s per seed)",
+                task,
+                num_plans,
+                seed,
+            )
         planned = plan_and_convert(task, num_plans, Path(f"{root}_planner"), spec.control_mode)
         report.demonstrator = "motion planning (ManiSkill)"
         report.planner = {**planned.summary(), "seconds_plan_and_convert": time.perf_counter() - t0}
