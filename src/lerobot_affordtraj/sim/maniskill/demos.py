@@ -214,7 +214,7 @@ def demo_candidates(
         if seed:
             logger.warning(
                 "%s: ManiSkill's planner starts at seed 0, so it plans %d seeds to record seeds >= %d "
-                "(about 0.5-3 s per seed)",
+                "(about 0.5-2.6 s per seed)",
                 task,
                 num_plans,
                 seed,
