@@ -60,7 +60,7 @@ def main():
     ap.add_argument("--heldout_episodes", default=None, help="start:stop of --heldout's episodes")
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--batch", type=int, default=64)
-    ap.add_argument("--lr", type=float, default=1e-4)
+    ap.add_argument("--lr", type=float, default=1e-3, help="the policy's pose_optimizer_lr")
     ap.add_argument("--denoiser", default="mlp")
     ap.add_argument("--ddim", type=int, default=10)
     ap.add_argument("--state", type=int, default=1, help="condition on the robot state (1) or not (0)")

@@ -260,3 +260,29 @@ def test_pose_model_options_sample_and_state_velocity(synthetic_dataset, tmp_pat
     loaded = AffordTrajPolicy.from_pretrained(tmp_path, strict=True).eval()
     assert loaded.config.pose_condition_on_state_velocity and loaded.config.pose_prediction_type == "sample"
     torch.testing.assert_close(loaded.model.predict_future_poses(batch), poses)
+
+
+def test_pose_model_trains_at_its_own_learning_rate(synthetic_dataset):
+    """`pose_optimizer_lr` puts the pose model's parameters in a second group of LeRobot's optimizer (same
+    schedule); None, or a method without a pose model, keeps one group at `optimizer_lr`."""
+    from lerobot.configs.train import TrainPipelineConfig
+    from lerobot.optim.factory import make_optimizer_and_scheduler
+
+    def groups(**overrides):
+        policy, _, _ = make_tiny_policy(synthetic_dataset, **overrides)
+        cfg = TrainPipelineConfig(dataset=None, policy=policy.config, steps=100)
+        cfg.optimizer, cfg.scheduler = (
+            policy.config.get_optimizer_preset(),
+            policy.config.get_scheduler_preset(),
+        )
+        optimizer, _ = make_optimizer_and_scheduler(cfg, policy)
+        return policy, optimizer.param_groups
+
+    policy, (action, pose) = groups(pose_optimizer_lr=1e-3, optimizer_lr=1e-4)
+    assert (action["initial_lr"], pose["initial_lr"]) == (1e-4, 1e-3)
+    assert {id(p) for p in pose["params"]} == {id(p) for p in policy.model.pose_model.parameters()}
+    assert len(action["params"]) + len(pose["params"]) == len(list(policy.parameters()))
+    assert len(groups(pose_optimizer_lr=None)[1]) == 1
+    assert len(groups(conditioning="dp3")[1]) == 1
+    with pytest.raises(ValueError, match="pose_optimizer_lr"):
+        make_tiny_policy(synthetic_dataset, pose_optimizer_lr=0.0)

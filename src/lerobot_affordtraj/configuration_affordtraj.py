@@ -100,6 +100,7 @@ LEGACY_FIELD_VALUES: dict[str, object] = {
     "pose_prediction_type": "epsilon",
     "pose_condition_on_state_velocity": False,
     "pose_loss_repeats": 4,
+    "pose_optimizer_lr": None,
 }
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
@@ -225,6 +226,10 @@ class AffordTrajConfig(PreTrainedConfig):
             train in the same `lerobot-train` run).
         pose_noise_seed: Seed of the pose model's initial DDIM noise at inference with
             `pose_initial_noise="seeded"`.
+        pose_optimizer_lr: Learning rate of the pose model's parameters (a second parameter group of the
+            same optimizer and schedule). None: `optimizer_lr`, as checkpoints saved before this option
+            were trained. At the action model's 1e-4 the small pose MLP is under-trained in a 2400-step run
+            (docs/pose_model.md).
         affordance_memory_path: Affordance memory file written by `affordtraj-build-memory`; it is loaded
             into the `affordtraj_anchor` preprocessor step when the processors are built, so the checkpoint
             carries it (step safetensors). None: no memory (inference then needs contact points from the
@@ -326,6 +331,7 @@ class AffordTrajConfig(PreTrainedConfig):
     pose_loss_weight: float = 1.0
     pose_loss_repeats: int = 16
     pose_noise_seed: int = 0
+    pose_optimizer_lr: float | None = 1e-3
 
     # Anchor contact point at inference (the `affordtraj_anchor` preprocessor step).
     affordance_memory_path: str | None = None
@@ -417,6 +423,10 @@ class AffordTrajConfig(PreTrainedConfig):
                     f"`affordance_horizon` ({self.affordance_horizon}) must be a multiple of "
                     f"2 ** (len(pose_down_dims) - 1) = {2 ** (len(self.pose_down_dims) - 1)}."
                 )
+        if self.pose_optimizer_lr is not None and not self.pose_optimizer_lr > 0:
+            raise ValueError(
+                f"`pose_optimizer_lr` must be > 0 (or None: `optimizer_lr`), got {self.pose_optimizer_lr}."
+            )
         if self.pose_loss_repeats < 1 or self.pose_scale_fit_batches < 1:
             raise ValueError("`pose_loss_repeats` and `pose_scale_fit_batches` must be >= 1.")
         if self.pose_initial_noise not in ("zero", "seeded"):

@@ -113,8 +113,17 @@ class AffordTrajPolicy(PreTrainedPolicy):
         """The observation keys the model reads (and keeps a history of)."""
         return tuple(self.config.required_inputs())
 
-    def get_optim_params(self) -> dict:
-        return self.model.parameters()
+    def get_optim_params(self):
+        """All parameters at `optimizer_lr`; with a pose model and `pose_optimizer_lr` set, the pose model's
+        in a second group at that rate (same optimizer, same schedule)."""
+        pose_model, lr = self.model.pose_model, self.config.pose_optimizer_lr
+        if pose_model is None or lr is None or lr == self.config.optimizer_lr:
+            return self.model.parameters()
+        pose_ids = {id(p) for p in pose_model.parameters()}
+        return [
+            {"params": [p for p in self.model.parameters() if id(p) not in pose_ids]},
+            {"params": list(pose_model.parameters()), "lr": lr},
+        ]
 
     def reset(self):
         """Clear the observation history and the queued actions (call at every episode start)."""
