@@ -76,8 +76,9 @@ def main():
     ap.add_argument("--weight_decay", type=float, default=1e-6)
     ap.add_argument("--state_delta", type=int, default=0, help="condition on the state's last increment (1)")
     ap.add_argument("--clip", type=float, default=5.0, help="x0 clip range of the DDIM steps (scale units)")
+    ap.add_argument("--seed", type=int, default=0, help="torch seed of the training run")
     args = ap.parse_args()
-    torch.manual_seed(0)
+    torch.manual_seed(args.seed)
 
     train = LeRobotDataset("local/train", root=args.train)
     stats = train.meta.stats
