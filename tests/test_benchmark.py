@@ -312,3 +312,49 @@ def test_trajectory_source_variants_are_cells_of_their_own_compared_paired(tmp_p
     assert "| predicted | 0/10 |" in text and "DP3" not in text
     with pytest.raises(ValueError, match="nothing to compare"):
         compare_variants([gt], "trajectory_training_source", tmp_path)
+
+
+def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsys):
+    """`--pose_optimizer_lr` keys the cells of the methods with a pose model (not dp3's), passes to
+    `lerobot-train`, gets its own folder when not the default; a record from before the option reads the rate
+    from its policy config (None: the shared rate), so a re-run at today's rate is a new cell and `--report`
+    shows one rate's pose-model cells beside every dp3 cell."""
+    from lerobot_affordtraj.benchmark import (
+        DEFAULT_POSE_LR,
+        POSE_LR,
+        REPORT_FILTERS,
+        BenchmarkSettings,
+        cell_dir_name,
+        cell_key,
+        in_report,
+        record_value,
+        run_benchmark,
+        train_command,
+    )
+
+    slow = BenchmarkSettings(pose_optimizer_lr=1e-4)
+    assert cell_key("PushCube-v1", "full", 0, slow)[POSE_LR] == 1e-4
+    assert cell_key("PushCube-v1", "dp3", 0, slow)[POSE_LR] is None
+    assert cell_dir_name("full", slow) == "full-poselr0.0001" and cell_dir_name("dp3", slow) == "dp3"
+    assert cell_dir_name("full", BenchmarkSettings()) == "full"
+    meta = {"camera": "base_camera", "source_segmentation_id": 1}
+    cmd = train_command("PushCube-v1", "full", 0, 20, slow, tmp_path, tmp_path / "m", meta, tmp_path / "t")
+    assert "--policy.pose_optimizer_lr=0.0001" in cmd
+
+    before = _record("PushCube-v1", "full", 0, [True] * 10)  # no key field, no rate in its policy config
+    stamped = {**_record("PushCube-v1", "full", 0, [True] * 10), "policy_config": {POSE_LR: DEFAULT_POSE_LR}}
+    dp3 = _record("PushCube-v1", "dp3", 0, [True] * 10)
+    assert record_value(before, POSE_LR) is None and record_value(stamped, POSE_LR) == DEFAULT_POSE_LR
+    today = {**{k: getattr(BenchmarkSettings(), k) for k in REPORT_FILTERS}, "prediction_type": "epsilon"}
+    assert [in_report(r, today) for r in (before, stamped, dp3)] == [False, True, True]
+
+    settings = BenchmarkSettings(steps=20, eval_episodes=2, prediction_type="epsilon")
+    key = cell_key("PushCube-v1", "full", 0, settings)
+    results = tmp_path / "results.jsonl"
+    results.write_text(json.dumps({**key, POSE_LR: DEFAULT_POSE_LR}) + "\n")
+    assert run_benchmark(["PushCube-v1"], ["full"], [0], settings, tmp_path, results) == []
+    assert "done earlier" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="--pose_optimizer_lr must be > 0"):
+        run_benchmark(
+            ["PushCube-v1"], ["full"], [0], replace(settings, pose_optimizer_lr=0.0), tmp_path, results
+        )

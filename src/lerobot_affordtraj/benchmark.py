@@ -88,6 +88,9 @@ CPU_STEPS = {task: 2400 for task in TASK_ORDER}
 #: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...
 FINAL_EVAL_SEED = 200_000
 VALIDATION_SEED = 150_000
+#: The key field of the pose model's learning rate, and the rate the policy trains it at by default.
+POSE_LR = "pose_optimizer_lr"
+DEFAULT_POSE_LR = next(f.default for f in fields(AffordTrajConfig) if f.name == POSE_LR)
 #: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
 RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
 
@@ -131,6 +134,10 @@ class BenchmarkSettings:
         trajectory_training_source: `--policy.trajectory_training_source` of the methods with a pose model
             (traj, spot, full): the trajectory the action model trains on, "ground_truth", "noised" or
             "predicted". Another than "ground_truth" puts the cell in `cells/<task>/<method>-<source>`.
+        pose_optimizer_lr: `--policy.pose_optimizer_lr` of the methods with a pose model: part of their cell
+            key (records written before the option: None, the pose model trained at the shared 1e-4, read
+            from the record's policy config where it has one). Another than the policy's default puts the
+            cell in `cells/<task>/<method>-poselr<value>`.
     """
 
     num_demos: int | None = None
@@ -146,6 +153,7 @@ class BenchmarkSettings:
     eval_chunk: int = 10
     prediction_type: str = "sample"
     trajectory_training_source: str = "ground_truth"
+    pose_optimizer_lr: float = DEFAULT_POSE_LR
 
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
@@ -170,26 +178,42 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "anchor_mode": settings.anchor_mode,
         "prediction_type": settings.prediction_type,
         "trajectory_training_source": settings.trajectory_training_source,
+        POSE_LR: settings.pose_optimizer_lr if CONDITIONING_MODES[method].has_pose_model else None,
     }
 
 
 #: The value a key field of `cell_key` had in records written before the field existed.
-KEY_DEFAULTS = {"prediction_type": "epsilon", "trajectory_training_source": "ground_truth"}
+KEY_DEFAULTS = {"prediction_type": "epsilon", "trajectory_training_source": "ground_truth", POSE_LR: None}
 #: Key fields `--report` shows one value of per table (the others are other protocols, or variants that
-#: `--compare` sets side by side).
-REPORT_FILTERS = ("prediction_type", "trajectory_training_source")
+#: `--compare` sets side by side); the pose model's rate only for the methods with a pose model.
+REPORT_FILTERS = ("prediction_type", "trajectory_training_source", POSE_LR)
 
 
 def record_value(record: dict, name: str):
-    """A key field of a record, with the value it had before the field existed."""
+    """A key field of a record, with the value it had before the field existed (the pose model's rate: from
+    the record's policy config, None for a method without a pose model)."""
+    if name == POSE_LR and name not in record:
+        spec = CONDITIONING_MODES.get(record.get("method"))
+        policy = record.get("policy_config") or {}
+        return policy.get(POSE_LR) if spec is not None and spec.has_pose_model else None
     return record.get(name, KEY_DEFAULTS.get(name))
+
+
+def in_report(record: dict, values: dict) -> bool:
+    """Whether a record belongs to the table of these `REPORT_FILTERS` values (a method without a pose model
+    is in every pose-model rate's table)."""
+    has_pose = CONDITIONING_MODES.get(record.get("method"), CONDITIONING_MODES["dp3"]).has_pose_model
+    return all(record_value(record, k) == values[k] for k in REPORT_FILTERS if k != POSE_LR or has_pose)
 
 
 def cell_dir_name(method: str, settings: BenchmarkSettings) -> str:
     """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source when it
     is not the default (so variants of one method never share, and never delete, each other's checkpoints)."""
     source = settings.trajectory_training_source
-    return method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
+    name = method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
+    if CONDITIONING_MODES[method].has_pose_model and settings.pose_optimizer_lr != DEFAULT_POSE_LR:
+        name += f"-poselr{settings.pose_optimizer_lr:g}"
+    return name
 
 
 def load_records(path: Path) -> list[dict]:
@@ -427,6 +451,7 @@ def train_command(
         f"--policy.anchor_mode={settings.anchor_mode}",
         f"--policy.prediction_type={settings.prediction_type}",
         f"--policy.trajectory_training_source={settings.trajectory_training_source}",
+        f"--policy.pose_optimizer_lr={settings.pose_optimizer_lr}",
         "--policy.push_to_hub=false",
         "--wandb.enable=false",
     ]
@@ -466,6 +491,7 @@ def saved_training_step(
     batch_size: int,
     prediction_type: str = "epsilon",
     trajectory_training_source: str = "ground_truth",
+    pose_optimizer_lr: float | None = None,
 ) -> int:
     """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
     none or its `train_config.json` has other steps, seed, batch size, prediction type, trajectory source or
@@ -488,20 +514,21 @@ def saved_training_step(
         saved != (steps, seed, batch_size)
         or saved_type != prediction_type
         or source != trajectory_training_source
-        or _other_pose_model(policy)
+        or _other_pose_model(policy, DEFAULT_POSE_LR if pose_optimizer_lr is None else pose_optimizer_lr)
     ):
         return 0
     return min(step, steps)
 
 
-def _other_pose_model(policy: dict) -> bool:
+def _other_pose_model(policy: dict, pose_optimizer_lr: float | None = None) -> bool:
     """Whether a checkpoint's saved policy config has a pose model trained otherwise than today's defaults
-    would train it (a field it predates counts with the value it was trained with): such a cell is not
-    resumed across the change, its training starts afresh."""
+    (and `pose_optimizer_lr`) would train it (a field it predates counts with the value it was trained
+    with): such a cell is not resumed across the change, its training starts afresh."""
     spec = CONDITIONING_MODES.get(policy.get("conditioning"))
     if spec is None or not spec.has_pose_model:
         return False
     defaults = {f.name: f.default for f in fields(AffordTrajConfig) if f.name in LEGACY_FIELD_VALUES}
+    defaults[POSE_LR] = DEFAULT_POSE_LR if pose_optimizer_lr is None else pose_optimizer_lr
     return any(policy.get(name, old) != defaults[name] for name, old in LEGACY_FIELD_VALUES.items())
 
 
@@ -551,6 +578,7 @@ def train_cell(
         settings.batch_size,
         settings.prediction_type,
         settings.trajectory_training_source,
+        settings.pose_optimizer_lr,
     )
     log_path = cell_dir / "train.log"
     if saved == steps:
@@ -729,6 +757,8 @@ def run_benchmark(
     ):
         if value not in known:
             raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")
+    if not settings.pose_optimizer_lr > 0:
+        raise ValueError(f"--pose_optimizer_lr must be > 0, got {settings.pose_optimizer_lr}.")
     no_pose = [m for m in methods if not CONDITIONING_MODES[m].has_pose_model]
     if settings.trajectory_training_source != KEY_DEFAULTS["trajectory_training_source"] and no_pose:
         raise ValueError(
@@ -736,7 +766,7 @@ def run_benchmark(
             f"with a pose model (traj, spot, full), not {no_pose}: run those apart."
         )
     fields_ = cell_key(tasks[0], methods[0], 0, settings)
-    keys = [{k: r.get(k, KEY_DEFAULTS.get(k)) for k in fields_} for r in load_records(results)]
+    keys = [{k: record_value(r, k) for k in fields_} for r in load_records(results)]
     cells = [(t, m, s) for t in tasks for s in seeds for m in methods]
     new = []
     for i, (task, method, seed) in enumerate(cells):

@@ -24,8 +24,8 @@ from ..benchmark import (
     REPORT_FILTERS,
     BenchmarkSettings,
     compare_variants,
+    in_report,
     load_records,
-    record_value,
     report,
     run_benchmark,
 )
@@ -37,7 +37,7 @@ from .help_text import documented
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
     batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk, prediction_type,
-    trajectory_training_source) and which cells, where, and the report.
+    trajectory_training_source, pose_optimizer_lr) and which cells, where, and the report.
 
     Args:
         tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,
@@ -80,7 +80,7 @@ def run(cfg: BenchmarkConfig) -> None:
         return
     if cfg.report:
         records = load_records(results)
-        shown = [r for r in records if all(record_value(r, k) == getattr(cfg, k) for k in REPORT_FILTERS)]
+        shown = [r for r in records if in_report(r, {k: getattr(cfg, k) for k in REPORT_FILTERS})]
         if len(shown) < len(records):
             this = " ".join(f"--{k}={getattr(cfg, k)}" for k in REPORT_FILTERS)
             print(
