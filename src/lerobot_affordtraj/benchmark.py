@@ -514,7 +514,7 @@ def saved_training_step(
         saved != (steps, seed, batch_size)
         or saved_type != prediction_type
         or source != trajectory_training_source
-        or _other_pose_model(policy, DEFAULT_POSE_LR if pose_optimizer_lr is None else pose_optimizer_lr)
+        or _other_pose_model(policy, pose_optimizer_lr)
     ):
         return 0
     return min(step, steps)
