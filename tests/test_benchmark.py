@@ -287,8 +287,8 @@ def test_trajectory_source_variants_are_cells_of_their_own_compared_paired(tmp_p
 
     noised = BenchmarkSettings(trajectory_training_source="noised")
     assert (
-        cell_dir_name("full", BenchmarkSettings()) == "full"
-        and cell_dir_name("full", noised) == "full-noised"
+        cell_dir_name("PushCube-v1", "full", BenchmarkSettings()) == "full"
+        and cell_dir_name("PushCube-v1", "full", noised) == "full-noised"
     )
     assert cell_key("PushCube-v1", "full", 0, noised)["trajectory_training_source"] == "noised"
     meta = {"camera": "base_camera", "source_segmentation_id": 1}
@@ -320,12 +320,14 @@ def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsy
     from its policy config (None: the shared rate), so a re-run at today's rate is a new cell and `--report`
     shows one rate's pose-model cells beside every dp3 cell."""
     from lerobot_affordtraj.benchmark import (
+        CPU_POSE_LR,
         DEFAULT_POSE_LR,
         POSE_LR,
         REPORT_FILTERS,
         BenchmarkSettings,
         cell_dir_name,
         cell_key,
+        compare_variants,
         in_report,
         record_value,
         run_benchmark,
@@ -335,8 +337,35 @@ def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsy
     slow = BenchmarkSettings(pose_optimizer_lr=1e-4)
     assert cell_key("PushCube-v1", "full", 0, slow)[POSE_LR] == 1e-4
     assert cell_key("PushCube-v1", "dp3", 0, slow)[POSE_LR] is None
-    assert cell_dir_name("full", slow) == "full-poselr0.0001" and cell_dir_name("dp3", slow) == "dp3"
-    assert cell_dir_name("full", BenchmarkSettings()) == "full"
+    assert cell_dir_name("PushCube-v1", "full", slow) == "full-poselr0.0001"
+    assert cell_dir_name("PushCube-v1", "dp3", slow) == "dp3"
+    assert cell_dir_name("PushCube-v1", "full", BenchmarkSettings()) == "full"
+    # the protocol's own rate for StackCube (CPU_POSE_LR), unless one is given for every task
+    protocol = BenchmarkSettings()
+    assert (
+        cell_key("StackCube-v1", "full", 0, protocol)[POSE_LR]
+        == CPU_POSE_LR["StackCube-v1"]
+        != DEFAULT_POSE_LR
+    )
+    assert cell_key("PushCube-v1", "full", 0, protocol)[POSE_LR] == DEFAULT_POSE_LR
+    assert cell_dir_name("StackCube-v1", "full", protocol) == "full-poselr0.0001"
+    fast = BenchmarkSettings(pose_optimizer_lr=DEFAULT_POSE_LR)
+    assert cell_key("StackCube-v1", "full", 0, fast)[POSE_LR] == DEFAULT_POSE_LR
+    stack = {**_record("StackCube-v1", "full", 0, [True] * 10), "prediction_type": "sample"}
+    stack = {**stack, POSE_LR: CPU_POSE_LR["StackCube-v1"]}
+    stack_fast = {**stack, POSE_LR: DEFAULT_POSE_LR, "per_seed": {str(200000 + i): i < 5 for i in range(10)}}
+    per_task = {k: getattr(protocol, k) for k in REPORT_FILTERS}
+    assert [in_report(r, per_task) for r in (stack, stack_fast)] == [True, False]
+    assert [in_report(r, {**per_task, POSE_LR: DEFAULT_POSE_LR}) for r in (stack, stack_fast)] == [
+        False,
+        True,
+    ]
+    # --compare pairs every rate against the task's protocol rate (StackCube: 1e-4), older records last
+    stack_fast = {**stack_fast, "successes": 5, "wilson95": [0.237, 0.763]}
+    text = compare_variants([stack, stack_fast, {**stack, POSE_LR: None}], POSE_LR, tmp_path).read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| StackCube-v1")]
+    assert [row.split(" | ")[3] for row in rows] == ["0.0001", "0.001", "None"], rows
+    assert "| 10 | 0 | 5 | 0.0625 |" in rows[1] and "only the protocol rate succeeds" in text
     meta = {"camera": "base_camera", "source_segmentation_id": 1}
     cmd = train_command("PushCube-v1", "full", 0, 20, slow, tmp_path, tmp_path / "m", meta, tmp_path / "t")
     assert "--policy.pose_optimizer_lr=0.0001" in cmd

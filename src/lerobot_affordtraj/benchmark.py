@@ -91,6 +91,9 @@ VALIDATION_SEED = 150_000
 #: The key field of the pose model's learning rate, and the rate the policy trains it at by default.
 POSE_LR = "pose_optimizer_lr"
 DEFAULT_POSE_LR = next(f.default for f in fields(AffordTrajConfig) if f.name == POSE_LR)
+#: CPU protocol: the pose model's rate per task where it is not the default, chosen on the development demos
+#: (docs/pose_model.md, "A learning rate of its own"): StackCube's carried-and-placed cube over-fits at 1e-3.
+CPU_POSE_LR = {"StackCube-v1": 1e-4}
 #: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
 RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
 
@@ -134,10 +137,11 @@ class BenchmarkSettings:
         trajectory_training_source: `--policy.trajectory_training_source` of the methods with a pose model
             (traj, spot, full): the trajectory the action model trains on, "ground_truth", "noised" or
             "predicted". Another than "ground_truth" puts the cell in `cells/<task>/<method>-<source>`.
-        pose_optimizer_lr: `--policy.pose_optimizer_lr` of the methods with a pose model: part of their cell
+        pose_optimizer_lr: `--policy.pose_optimizer_lr` of the methods with a pose model, for every task;
+            None: each task's protocol rate (`CPU_POSE_LR`, else the policy's default). Part of their cell
             key (records written before the option: None, the pose model trained at the shared 1e-4, read
-            from the record's policy config where it has one). Another than the policy's default puts the
-            cell in `cells/<task>/<method>-poselr<value>`.
+            from the record's policy config where it has one). A rate other than the policy's default puts
+            the cell in `cells/<task>/<method>-poselr<value>`.
     """
 
     num_demos: int | None = None
@@ -153,7 +157,15 @@ class BenchmarkSettings:
     eval_chunk: int = 10
     prediction_type: str = "sample"
     trajectory_training_source: str = "ground_truth"
-    pose_optimizer_lr: float = DEFAULT_POSE_LR
+    pose_optimizer_lr: float | None = None
+
+
+def pose_lr(task: str, settings: BenchmarkSettings) -> float:
+    """The pose model's learning rate for a task's cells: `settings.pose_optimizer_lr`, else the protocol's
+    (`CPU_POSE_LR`, else the policy's default)."""
+    if settings.pose_optimizer_lr is not None:
+        return settings.pose_optimizer_lr
+    return CPU_POSE_LR.get(task, DEFAULT_POSE_LR)
 
 
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
@@ -178,7 +190,7 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "anchor_mode": settings.anchor_mode,
         "prediction_type": settings.prediction_type,
         "trajectory_training_source": settings.trajectory_training_source,
-        POSE_LR: settings.pose_optimizer_lr if CONDITIONING_MODES[method].has_pose_model else None,
+        POSE_LR: pose_lr(task, settings) if CONDITIONING_MODES[method].has_pose_model else None,
     }
 
 
@@ -201,18 +213,23 @@ def record_value(record: dict, name: str):
 
 def in_report(record: dict, values: dict) -> bool:
     """Whether a record belongs to the table of these `REPORT_FILTERS` values (a method without a pose model
-    is in every pose-model rate's table)."""
+    is in every pose-model rate's table; a rate of None: each task's protocol rate, `pose_lr`)."""
     has_pose = CONDITIONING_MODES.get(record.get("method"), CONDITIONING_MODES["dp3"]).has_pose_model
-    return all(record_value(record, k) == values[k] for k in REPORT_FILTERS if k != POSE_LR or has_pose)
+    wanted = dict(values)
+    if wanted.get(POSE_LR) is None:
+        wanted[POSE_LR] = pose_lr(record.get("task", ""), BenchmarkSettings())
+    return all(record_value(record, k) == wanted[k] for k in REPORT_FILTERS if k != POSE_LR or has_pose)
 
 
-def cell_dir_name(method: str, settings: BenchmarkSettings) -> str:
-    """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source when it
-    is not the default (so variants of one method never share, and never delete, each other's checkpoints)."""
+def cell_dir_name(task: str, method: str, settings: BenchmarkSettings) -> str:
+    """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source and the
+    pose model's rate when they are not the policy's defaults (so variants of one method never share, and
+    never delete, each other's checkpoints)."""
     source = settings.trajectory_training_source
     name = method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
-    if CONDITIONING_MODES[method].has_pose_model and settings.pose_optimizer_lr != DEFAULT_POSE_LR:
-        name += f"-poselr{settings.pose_optimizer_lr:g}"
+    rate = pose_lr(task, settings)
+    if CONDITIONING_MODES[method].has_pose_model and rate != DEFAULT_POSE_LR:
+        name += f"-poselr{rate:g}"
     return name
 
 
@@ -451,7 +468,7 @@ def train_command(
         f"--policy.anchor_mode={settings.anchor_mode}",
         f"--policy.prediction_type={settings.prediction_type}",
         f"--policy.trajectory_training_source={settings.trajectory_training_source}",
-        f"--policy.pose_optimizer_lr={settings.pose_optimizer_lr}",
+        f"--policy.pose_optimizer_lr={pose_lr(task, settings)}",
         "--policy.push_to_hub=false",
         "--wandb.enable=false",
     ]
@@ -680,8 +697,9 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
     An interrupted cell resumes (`train_cell`, `evaluate_cell`); the record says from which training step
     (`training_resumed_from`: 0 = trained in one run) and how many evaluation chunks were reused.
     """
+    settings = replace(settings, pose_optimizer_lr=pose_lr(task, settings))  # the task's concrete rate
     values = resolve(task, settings)
-    cell_dir = output_dir / "cells" / task_name(task) / cell_dir_name(method, settings) / f"seed{seed}"
+    cell_dir = output_dir / "cells" / task_name(task) / cell_dir_name(task, method, settings) / f"seed{seed}"
     timings = {}
     t0 = time.perf_counter()
     data, memory_path, meta = ensure_demos(task, output_dir / "demos", values["num_demos"])
@@ -757,7 +775,7 @@ def run_benchmark(
     ):
         if value not in known:
             raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")
-    if not settings.pose_optimizer_lr > 0:
+    if settings.pose_optimizer_lr is not None and not settings.pose_optimizer_lr > 0:
         raise ValueError(f"--pose_optimizer_lr must be > 0, got {settings.pose_optimizer_lr}.")
     no_pose = [m for m in methods if not CONDITIONING_MODES[m].has_pose_model]
     if settings.trajectory_training_source != KEY_DEFAULTS["trajectory_training_source"] and no_pose:
@@ -914,7 +932,11 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
         raise ValueError("no benchmark records to compare (run some cells first).")
     if field not in KEY_DEFAULTS:
         raise ValueError(f"--compare={field!r}: choose a varied key field, one of {sorted(KEY_DEFAULTS)}.")
-    reference = getattr(BenchmarkSettings(), field)  # today's default
+
+    def reference_of(task: str):  # today's default (the pose model's rate: the task's protocol rate)
+        return pose_lr(task, BenchmarkSettings()) if field == POSE_LR else getattr(BenchmarkSettings(), field)
+
+    reference_name = "the protocol rate" if field == POSE_LR else reference_of("")
     groups: dict[tuple, dict] = {}
     for r in records:
         rest = tuple(
@@ -925,15 +947,17 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
         groups.setdefault(rest, {})[record_value(r, field)] = r
     header = (
         f"| task | method | training seed | `{field}` | successes | 95 % Wilson | paired episodes "
-        f"| only this succeeds | only {reference} succeeds | p |"
+        f"| only this succeeds | only {reference_name} succeeds | p |"
     )
     lines = [header, "|---" * 10 + "|"]
     for rest, by_value in groups.items():
         if len(by_value) < 2:
             continue
         key = dict(rest)
+        reference = reference_of(key["task"])
         base = by_value.get(reference)
-        for value in [reference] + sorted(v for v in by_value if v != reference):
+        others = sorted((v for v in by_value if v != reference), key=lambda v: (v is None, v or 0))
+        for value in [reference] + others:
             r = by_value.get(value)
             if r is None:
                 continue

@@ -82,7 +82,7 @@ def run(cfg: BenchmarkConfig) -> None:
         records = load_records(results)
         shown = [r for r in records if in_report(r, {k: getattr(cfg, k) for k in REPORT_FILTERS})]
         if len(shown) < len(records):
-            this = " ".join(f"--{k}={getattr(cfg, k)}" for k in REPORT_FILTERS)
+            this = " ".join(f"--{k}={getattr(cfg, k)}" for k in REPORT_FILTERS if getattr(cfg, k) is not None)
             print(
                 f"{len(records) - len(shown)} records of another protocol or variant left out "
                 f"(this table: {this})"
