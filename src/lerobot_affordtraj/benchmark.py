@@ -936,7 +936,7 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
     def reference_of(task: str):  # today's default (the pose model's rate: the task's protocol rate)
         return pose_lr(task, BenchmarkSettings()) if field == POSE_LR else getattr(BenchmarkSettings(), field)
 
-    reference_name = "the protocol rate" if field == POSE_LR else reference_of("")
+    reference_name = "the protocol rate" if field == POSE_LR else getattr(BenchmarkSettings(), field)
     groups: dict[tuple, dict] = {}
     for r in records:
         rest = tuple(
