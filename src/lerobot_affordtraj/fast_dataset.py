@@ -7,9 +7,12 @@ features and a Python-list -> tensor conversion): measured here ~10 ms per key a
 for an affordtraj ManiSkill dataset (9 keys), i.e. ~3 s of loading per batch of 64 on 2 cores — the
 whole training step is data loading. (Upstream: huggingface/lerobot issues #2549, #2895.)
 
-What: `enable_fast_delta_queries()` replaces that method with one that takes the union of the needed
-rows once from the Arrow table and converts each numeric column with NumPy; non-numeric keys (images
-stored in parquet) still go through LeRobot's own path. Items are identical to LeRobot's (tested).
+What: `enable_fast_delta_queries()` replaces that method with one that reads the needed rows of each
+numeric column from NumPy views of the Arrow chunks (made once per reader, no copy of the memory-mapped
+table), and makes `DatasetReader.get_item` format only the columns those queries do not overwrite (LeRobot
+formats the whole row first, point cloud included, then replaces every delta key). Non-numeric keys
+(images stored in parquet) still go through LeRobot's own path. Items are identical to LeRobot's (tested).
+Measured side by side: docs/maniskill.md ("Training speed").
 
 How to use: set `AFFORDTRAJ_FAST_DATASET=1` in the environment of `lerobot-train` (the plugin, which
 every LeRobot CLI imports, applies it then); `affordtraj-quickstart` does. Off by default: it changes a
@@ -33,13 +36,15 @@ NUMERIC = {
     "bool": np.bool_,
 }
 _original = None
+_original_get_item = None
 
 
-def _column_array(column, n: int, shape, dtype) -> np.ndarray:
-    """(n, *shape) array of an Arrow column of n rows: scalars, (nested) lists or datasets' ArrayND."""
+def _chunk_array(chunk, shape, dtype) -> np.ndarray:
+    """(rows, *shape) array of one Arrow chunk (scalars, (nested) lists or datasets' ArrayND): a view of the
+    Arrow buffer (memory-mapped file) for numeric columns without nulls, so caching it costs no memory."""
     import pyarrow as pa
 
-    arr = column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
+    arr = chunk
     while True:
         if isinstance(arr, pa.ExtensionArray):
             arr = arr.storage
@@ -52,12 +57,35 @@ def _column_array(column, n: int, shape, dtype) -> np.ndarray:
         else:
             break
     values = np.asarray(arr.to_numpy(zero_copy_only=False), dtype=dtype)
+    n = len(chunk)
     return values.reshape((n, *shape)) if tuple(shape) not in ((1,), ()) else values.reshape(n)
 
 
-def _fast_query_hf_dataset(self, query_indices: dict[str, list[int]]) -> dict:
-    from datasets.formatting import query_table
+def _column_views(reader, key: str, shape, dtype) -> tuple[list[np.ndarray], np.ndarray]:
+    """Per-chunk arrays of one numeric column and each chunk's first row, built once per reader and table.
 
+    Why: converting the queried rows per item re-creates datasets' extension types for every chunk touched
+    (~100 times per item on a 3 000-frame ManiSkill dataset: half of the remaining loading time)."""
+    table = reader.hf_dataset._data.table  # the same pyarrow table under get_item's column view
+    cache = reader.__dict__.setdefault("_affordtraj_columns", {})
+    hit = cache.get(key)
+    if hit is None or hit[0] is not table:
+        chunks = [_chunk_array(c, shape, dtype) for c in table.column(key).chunks]
+        starts = np.cumsum([0] + [len(c) for c in chunks])[:-1]
+        hit = cache[key] = (table, chunks, starts)
+    return hit[1], hit[2]
+
+
+def _table_rows(reader, rel: list[int]) -> np.ndarray:
+    """Rows of the Arrow table for dataset rows `rel` (through the dataset's indices mapping, if any)."""
+    rows = np.asarray(rel, dtype=np.int64)
+    indices = reader.hf_dataset._indices
+    if indices is not None:
+        rows = np.asarray(indices.column(0).to_numpy(zero_copy_only=False), dtype=np.int64)[rows]
+    return rows
+
+
+def _fast_query_hf_dataset(self, query_indices: dict[str, list[int]]) -> dict:
     features = self._meta.features
     fast, slow = {}, {}
     for key, q_idx in query_indices.items():
@@ -70,41 +98,80 @@ def _fast_query_hf_dataset(self, query_indices: dict[str, list[int]]) -> dict:
         )
         (fast if features.get(key, {}).get("dtype") in NUMERIC else slow)[key] = rel
     result = _original(self, {k: query_indices[k] for k in slow}) if slow else {}
-    if not fast:
-        return result
-    union = sorted({i for rel in fast.values() for i in rel})
-    table = query_table(self.hf_dataset._data, union, indices=self.hf_dataset._indices)
-    position = {row: i for i, row in enumerate(union)}
     for key, rel in fast.items():
         ft = features[key]
-        values = _column_array(table.column(key), len(union), ft["shape"], NUMERIC[ft["dtype"]])
-        result[key] = torch.from_numpy(np.ascontiguousarray(values[[position[i] for i in rel]]))
+        chunks, starts = _column_views(self, key, ft["shape"], NUMERIC[ft["dtype"]])
+        rows = _table_rows(self, rel)
+        which = np.searchsorted(starts, rows, side="right") - 1
+        values = np.stack([chunks[c][r - starts[c]] for c, r in zip(which, rows, strict=True)])
+        result[key] = torch.from_numpy(values)
     return result
 
 
+def _fast_keys(reader) -> set[str]:
+    """The delta-queried keys `_fast_query_hf_dataset` reads itself (numeric, not video)."""
+    features = reader._meta.features
+    return {
+        key
+        for key in reader.delta_indices or {}
+        if key not in reader._meta.video_keys and features.get(key, {}).get("dtype") in NUMERIC
+    }
+
+
+def _base_view(reader, full):
+    """`full` formatted like LeRobot formats it, minus the columns the delta queries overwrite (cached)."""
+    hit = reader.__dict__.get("_affordtraj_base")
+    if hit is not None and hit[0] is full:
+        return hit[1]
+    fmt = full.format
+    skip = _fast_keys(reader)
+    columns = [c for c in (fmt["columns"] or full.column_names) if c not in skip]
+    view = full.with_format(
+        type=fmt["type"],
+        columns=columns,
+        output_all_columns=fmt["output_all_columns"],
+        **fmt["format_kwargs"],
+    )
+    reader.__dict__["_affordtraj_base"] = (full, view)
+    return view
+
+
+def _fast_get_item(self, idx) -> dict:
+    full = self.hf_dataset
+    if self.delta_indices is None or full is None or not _fast_keys(self):
+        return _original_get_item(self, idx)
+    self.hf_dataset = _base_view(self, full)
+    try:
+        return _original_get_item(self, idx)
+    finally:
+        self.hf_dataset = full
+
+
 def enable_fast_delta_queries() -> bool:
-    """Patch `DatasetReader._query_hf_dataset` (idempotent). Returns False when LeRobot has no such method."""
-    global _original
+    """Patch `DatasetReader._query_hf_dataset` and `get_item` (idempotent). Returns False when LeRobot has no
+    such methods."""
+    global _original, _original_get_item
     try:
         from lerobot.datasets.dataset_reader import DatasetReader
     except ImportError:  # pragma: no cover - another LeRobot layout
         return False
-    if not hasattr(DatasetReader, "_query_hf_dataset"):  # pragma: no cover
+    if not all(hasattr(DatasetReader, m) for m in ("_query_hf_dataset", "get_item")):  # pragma: no cover
         return False
     if _original is None:
-        _original = DatasetReader._query_hf_dataset
+        _original, _original_get_item = DatasetReader._query_hf_dataset, DatasetReader.get_item
         DatasetReader._query_hf_dataset = _fast_query_hf_dataset
+        DatasetReader.get_item = _fast_get_item
         logger.info("lerobot_affordtraj: fast delta-timestamp dataset queries enabled (%s=1)", ENV_VAR)
     return True
 
 
 def disable_fast_delta_queries() -> None:
-    global _original
+    global _original, _original_get_item
     if _original is not None:
         from lerobot.datasets.dataset_reader import DatasetReader
 
-        DatasetReader._query_hf_dataset = _original
-        _original = None
+        DatasetReader._query_hf_dataset, DatasetReader.get_item = _original, _original_get_item
+        _original = _original_get_item = None
 
 
 def maybe_enable_from_env() -> None:
