@@ -38,7 +38,7 @@ def test_fast_queries_match_lerobot_exactly(camera_dataset, episodes, indices):
     try:
         assert enable_fast_delta_queries()
         fast, ds = items(camera_dataset, indices, episodes)
-        assert ds.reader.__dict__.get("_affordtraj_base"), "the base row was not read through the column view"
+        assert ds.reader.__dict__["_affordtraj_base"][1] is not None, "the base row skipped no column"
     finally:
         disable_fast_delta_queries()
     for ref, got in zip(reference, fast, strict=True):

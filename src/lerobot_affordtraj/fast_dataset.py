@@ -119,28 +119,31 @@ def _fast_keys(reader) -> set[str]:
 
 
 def _base_view(reader, full):
-    """`full` formatted like LeRobot formats it, minus the columns the delta queries overwrite (cached)."""
+    """`full` formatted like LeRobot formats it, minus the columns the delta queries overwrite; None when they
+    overwrite none (cached per reader and dataset)."""
     hit = reader.__dict__.get("_affordtraj_base")
     if hit is not None and hit[0] is full:
         return hit[1]
-    fmt = full.format
     skip = _fast_keys(reader)
-    columns = [c for c in (fmt["columns"] or full.column_names) if c not in skip]
-    view = full.with_format(
-        type=fmt["type"],
-        columns=columns,
-        output_all_columns=fmt["output_all_columns"],
-        **fmt["format_kwargs"],
-    )
+    view = None
+    if skip:
+        fmt = full.format
+        view = full.with_format(
+            type=fmt["type"],
+            columns=[c for c in (fmt["columns"] or full.column_names) if c not in skip],
+            output_all_columns=fmt["output_all_columns"],
+            **fmt["format_kwargs"],
+        )
     reader.__dict__["_affordtraj_base"] = (full, view)
     return view
 
 
 def _fast_get_item(self, idx) -> dict:
     full = self.hf_dataset
-    if self.delta_indices is None or full is None or not _fast_keys(self):
+    view = _base_view(self, full) if self.delta_indices is not None and full is not None else None
+    if view is None:
         return _original_get_item(self, idx)
-    self.hf_dataset = _base_view(self, full)
+    self.hf_dataset = view
     try:
         return _original_get_item(self, idx)
     finally:
