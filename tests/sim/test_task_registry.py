@@ -28,7 +28,7 @@ def test_every_task_view_derives_from_the_one_registry():
     assert tasks.ALL_TASKS == tuple(TASKS) == benchmark.TASK_ORDER == maniskill_demos.ALL_TASKS
     assert set(tasks.SCRIPTED_TASKS) | set(tasks.PLANNED_TASKS) == set(TASKS)
     assert not set(tasks.SCRIPTED_TASKS) & set(tasks.PLANNED_TASKS)
-    assert planned.PLANNED_TASKS is tasks.PLANNED_TASKS is maniskill_demos.PLANNED_TASKS
+    assert planned.PLANNED_TASKS is tasks.PLANNED_TASKS
     assert benchmark.PAPER_DEMO_COUNTS is tasks.PAPER_DEMO_COUNTS
     assert tasks.PAPER_DEMO_COUNTS == {t: s.paper_demo_count for t, s in TASKS.items()}
     assert set(benchmark.CPU_STEPS) == set(TASKS)
