@@ -76,6 +76,7 @@ def main():
     ap.add_argument("--weight_decay", type=float, default=1e-6)
     ap.add_argument("--state_delta", type=int, default=0, help="condition on the state's last increment (1)")
     ap.add_argument("--clip", type=float, default=5.0, help="x0 clip range of the DDIM steps (scale units)")
+    ap.add_argument("--velocity_divisor", type=float, default=1.0, help="the policy's pose_velocity_divisor")
     ap.add_argument("--seed", type=int, default=0, help="torch seed of the training run")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
@@ -116,6 +117,7 @@ def main():
         mlp_hidden_dim=args.hidden,
         mlp_num_blocks=args.blocks,
         clip_sample_range=args.clip,
+        velocity_divisor=args.velocity_divisor,
     )
     model.metres_per_unit.fill_(float(scale))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)

@@ -51,6 +51,7 @@ def test_small_preset_fills_only_unset_fields():
         ({"n_action_steps": 16}, "`n_action_steps`"),
         ({"num_inference_steps": 0}, "`num_inference_steps`"),
         ({"trajectory_num_heads": 0}, "`trajectory_num_heads` must be >= 1"),
+        ({"pose_velocity_divisor": 0.0}, "`pose_velocity_divisor` must be > 0"),
         ({"anchor_matcher": "sift"}, "`anchor_matcher` must be one of"),
         ({"anchor_image_encoder": "resnet"}, "`anchor_image_encoder` must be one of"),
         ({"anchor_image_encoder": "clip"}, "needs `anchor_image_encoder_path`"),

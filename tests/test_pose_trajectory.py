@@ -115,3 +115,15 @@ def test_hold_reference_keeps_the_last_orientation_and_continues_translation():
     torch.testing.assert_close(hold[..., :3], constant_velocity(history, 4)[..., :3])
     torch.testing.assert_close(hold[0, :, 3:], turn.expand(4, 4))
     torch.testing.assert_close(velocity, constant_velocity(history, 4))
+
+
+def test_velocity_divisor_scales_only_the_velocity_input():
+    history, _ = constant_velocity_batch(3, torch.Generator().manual_seed(0))
+    flag = torch.zeros(3, dtype=torch.bool)
+    base = small_model()._condition(history, None, flag)
+    slow = small_model(velocity_divisor=16.0)._condition(history, None, flag)
+    velocity = slice(2 * 7, 2 * 7 + 6)  # after the (2, 7) history
+    torch.testing.assert_close(slow[:, velocity] * 16.0, base[:, velocity])
+    torch.testing.assert_close(slow[:, : 2 * 7], base[:, : 2 * 7])
+    with pytest.raises(ValueError, match="velocity_divisor must be > 0"):
+        small_model(velocity_divisor=0.0)

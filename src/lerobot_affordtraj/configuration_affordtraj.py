@@ -206,6 +206,10 @@ class AffordTrajConfig(PreTrainedConfig):
             a touched object follows; as a difference of two normalized states it is too small for the
             network to read precisely. Needs n_obs_steps >= 2 (docs/pose_model.md). A step beyond the
             paper, like `pose_condition_on_state`; checkpoints saved before this option load without it.
+        pose_velocity_divisor: The object's last increment enters the pose model's condition in units
+            of its k = 1 residual scale times this factor (1: as before the option). Larger values make
+            the prediction a smoother function of the object's speed, which generalizes better to
+            held-out demos where the speeds differ (docs/pose_model.md, "The velocity input").
         pose_clip_sample_range: Clip of the pose model's x0 estimate at each DDIM step (its residuals
             have unit RMS on the training data).
         pose_scale_fit_batches: Training batches whose residual RMS fixes the pose model's scales.
@@ -321,6 +325,7 @@ class AffordTrajConfig(PreTrainedConfig):
     pose_num_inference_steps: int = 10
     pose_condition_on_state: bool = True
     pose_condition_on_state_velocity: bool = True
+    pose_velocity_divisor: float = 1.0
     pose_clip_sample_range: float = 5.0
     pose_scale_fit_batches: int = 20
     pose_history_noise_mm: float = 2.0
@@ -426,6 +431,11 @@ class AffordTrajConfig(PreTrainedConfig):
         if self.pose_optimizer_lr is not None and not self.pose_optimizer_lr > 0:
             raise ValueError(
                 f"`pose_optimizer_lr` must be > 0 (or None: `optimizer_lr`), got {self.pose_optimizer_lr}."
+            )
+        if not self.pose_velocity_divisor > 0:
+            raise ValueError(
+                f"`pose_velocity_divisor` must be > 0 (1: the velocity at the k = 1 residual scale), got "
+                f"{self.pose_velocity_divisor}."
             )
         if self.pose_loss_repeats < 1 or self.pose_scale_fit_batches < 1:
             raise ValueError("`pose_loss_repeats` and `pose_scale_fit_batches` must be >= 1.")

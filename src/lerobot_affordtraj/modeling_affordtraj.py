@@ -284,6 +284,7 @@ class AffordTrajModel(nn.Module):
                 if config.pose_condition_on_state
                 else 0,
                 delta_cond_dim=state_dim if config.pose_condition_on_state_velocity else 0,
+                velocity_divisor=config.pose_velocity_divisor,
                 num_train_timesteps=config.num_train_timesteps,
                 num_inference_steps=config.pose_num_inference_steps,
                 beta_schedule=config.beta_schedule,

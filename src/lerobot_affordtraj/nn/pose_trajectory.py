@@ -110,6 +110,10 @@ class PoseTrajectoryDiffusion(nn.Module):
         delta_cond_dim: Width of a velocity-like condition (e.g. the robot state's last increment) passed
             as `delta_cond`: divided by its per-channel RMS, fitted on the same first training batches as
             the residual scales, so a small displacement is a unit-scale input (0: none).
+        velocity_divisor: The history's last increment enters the condition in units of the k = 1
+            residual scale times this factor. At 1 a fast object's velocity is a large input (~5 at
+            17 mm per step on StackCube) that the network can use to tell training episodes apart; a
+            larger divisor makes the prediction a smoother function of speed (docs/pose_model.md).
         num_train_timesteps, num_inference_steps, beta_schedule, beta_start, beta_end: diffusion schedule.
         clip_sample_range: The x0 estimate is clipped to +-this at each DDIM step (residuals have unit RMS).
         scale_fit_batches: Training batches whose residual RMS sets the scales (then frozen).
@@ -135,6 +139,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         mlp_num_blocks: int = 3,
         extra_cond_dim: int = 0,
         delta_cond_dim: int = 0,
+        velocity_divisor: float = 1.0,
         num_train_timesteps: int = 100,
         num_inference_steps: int = 50,
         beta_schedule: str = "squaredcos_cap_v2",
@@ -178,6 +183,9 @@ class PoseTrajectoryDiffusion(nn.Module):
         self._register_load_state_dict_pre_hook(self._fill_prediction_type)
         self.history, self.horizon, self.extra_cond_dim = history, horizon, extra_cond_dim
         self.delta_cond_dim = delta_cond_dim
+        if not velocity_divisor > 0:
+            raise ValueError(f"velocity_divisor must be > 0, got {velocity_divisor}.")
+        self.velocity_divisor = float(velocity_divisor)
         self.num_inference_steps = num_inference_steps
         self.scale_fit_batches, self.min_scale = scale_fit_batches, min_scale
         # Residual scales (H, 6), one per future step and channel (residuals grow with k), and their running
@@ -291,7 +299,8 @@ class PoseTrajectoryDiffusion(nn.Module):
     def _condition(
         self, history: Tensor, extra_cond: Tensor | None, noisy: Tensor, delta_cond: Tensor | None = None
     ) -> Tensor:
-        velocity = self.residuals(history[:, -1:], history[:, -2:-1])[:, 0] / self.residual_scale[0]
+        step = self.residuals(history[:, -1:], history[:, -2:-1])[:, 0]
+        velocity = step / (self.residual_scale[0] * self.velocity_divisor)
         parts = [history[..., :3].flatten(1), quat_canonical(history[..., 3:]).flatten(1), velocity]
         if self.noise_flag:
             parts.append(noisy.to(history.dtype)[:, None])
