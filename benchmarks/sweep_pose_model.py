@@ -69,7 +69,7 @@ def main():
     ap.add_argument("--noise_prob", type=float, default=0.5)
     ap.add_argument("--repeats", type=int, default=4)
     ap.add_argument("--initial_noise", default="zero", choices=("zero", "seeded"))
-    ap.add_argument("--rotation_ref", default="hold", choices=("velocity", "hold"))
+    ap.add_argument("--rotation_ref", default="auto", choices=("auto", "velocity", "hold"))
     ap.add_argument("--prediction", default="epsilon", choices=("epsilon", "sample"))
     ap.add_argument("--hidden", type=int, default=256, help="width of the MLP denoiser's blocks")
     ap.add_argument("--blocks", type=int, default=3, help="residual blocks of the MLP denoiser")
@@ -77,6 +77,7 @@ def main():
     ap.add_argument("--state_delta", type=int, default=0, help="condition on the state's last increment (1)")
     ap.add_argument("--clip", type=float, default=5.0, help="x0 clip range of the DDIM steps (scale units)")
     ap.add_argument("--velocity_divisor", type=float, default=1.0, help="the policy's pose_velocity_divisor")
+    ap.add_argument("--exact_scale", type=int, default=1, help="the policy's pose_exact_history_scale (1)")
     ap.add_argument("--seed", type=int, default=0, help="torch seed of the training run")
     args = ap.parse_args()
     torch.manual_seed(args.seed)
@@ -118,6 +119,7 @@ def main():
         mlp_num_blocks=args.blocks,
         clip_sample_range=args.clip,
         velocity_divisor=args.velocity_divisor,
+        exact_history_scale=bool(args.exact_scale),
     )
     model.metres_per_unit.fill_(float(scale))
     opt = torch.optim.AdamW(model.parameters(), lr=args.lr, weight_decay=args.weight_decay)
@@ -139,6 +141,7 @@ def main():
         if i % 1000 == 0 or i == args.steps - 1:
             print(f"step {i}: loss {loss.item():.3f} ({time.time() - t0:.0f} s)")
     model.eval()
+    print(f"rotation reference: {model.rotation_reference}")
     tracked = [False]
 
     def predict(h, tg, s):

@@ -274,15 +274,20 @@ def test_truncated_memory_file_is_reported_by_file(memory_file, tmp_path):
 
 
 def test_pose_rotation_reference_is_stored_and_old_checkpoints_keep_velocity(synthetic_dataset, tmp_path):
-    """New pose models hold the rotation ("hold", the default) and say so in their weights; weights saved
-    before the option (no `rotation_reference_code`) load as the "velocity" reference they were trained with,
-    and the loaded config says the same."""
+    """New pose models start "auto" (the training chooses "hold" or "velocity" and stores the choice in the
+    weights); a loaded checkpoint's config names the chosen reference, and a checkpoint re-saved with that
+    config loads too; weights saved before the option (no `rotation_reference_code`) load as the "velocity"
+    reference they were trained with, and the loaded config says the same."""
     policy, _, _ = make_tiny_policy(synthetic_dataset)
-    assert policy.model.pose_model.rotation_reference == "hold" == policy.config.pose_rotation_reference
+    assert policy.model.pose_model.rotation_reference == "auto" == policy.config.pose_rotation_reference
+    policy.model.pose_model.rotation_reference_code.fill_(1)  # what the training does when "hold" wins
     policy.save_pretrained(tmp_path)
-    assert (
-        AffordTrajPolicy.from_pretrained(tmp_path, strict=True).model.pose_model.rotation_reference == "hold"
-    )
+    loaded = AffordTrajPolicy.from_pretrained(tmp_path, strict=True)
+    assert loaded.model.pose_model.rotation_reference == "hold" == loaded.config.pose_rotation_reference
+    loaded.save_pretrained(tmp_path / "resaved")
+    assert json.loads((tmp_path / "resaved" / "config.json").read_text())["pose_rotation_reference"] == "hold"
+    resaved = AffordTrajPolicy.from_pretrained(tmp_path / "resaved", strict=True)
+    assert resaved.model.pose_model.rotation_reference == "hold"
     tensors = load_file(str(tmp_path / "model.safetensors"))
     del tensors["model.pose_model.rotation_reference_code"]
     save_file(tensors, str(tmp_path / "model.safetensors"))

@@ -127,3 +127,56 @@ def test_velocity_divisor_scales_only_the_velocity_input():
     torch.testing.assert_close(slow[:, : 2 * 7], base[:, : 2 * 7])
     with pytest.raises(ValueError, match="velocity_divisor must be > 0"):
         small_model(velocity_divisor=0.0)
+
+
+def test_exact_history_scale_fits_each_kind_of_history_on_its_own_samples():
+    """With `exact_history_scale` the noised histories' residuals set `residual_scale` and the exact ones'
+    `exact_residual_scale` (much smaller: the tracker noise dominates a noised history's residual); sampling
+    picks the scale of the history's kind; without history noise there is one kind, and one scale."""
+    torch.manual_seed(0)
+    kw = {"history_noise_mm": 2.0, "history_noise_deg": 1.0, "history_noise_prob": 0.5}
+    model = small_model(exact_history_scale=True, scale_fit_batches=3, **kw)
+    model.metres_per_unit.fill_(1.0)
+    g = torch.Generator().manual_seed(0)
+    for _ in range(3):
+        history, future = constant_velocity_batch(64, g)
+        model.compute_loss(history, future, repeats=2)
+    assert int(model.scale_batches_seen) == 3
+    # Screw motions are nearly constant velocity (mm-scale residuals at k = 4); noise on two history poses
+    # adds ~2-3 mm per axis and step to a noised history's residuals.
+    assert (model.exact_residual_scale < 0.5 * model.residual_scale).all()
+    assert (model.residual_scale[0, :3] > 2e-3).all()
+    history, _ = constant_velocity_batch(2, torch.Generator().manual_seed(1))
+    noise = torch.ones(2, 4, 6)
+    exact = model.sample(history, noise=noise, noisy_history=False)
+    tracked = model.sample(history, noise=noise, noisy_history=True)
+    assert not torch.allclose(exact, tracked)
+    assert "exact_residual_scale" in model.state_dict()
+    assert "exact_residual_scale" not in small_model(**kw).state_dict()
+    assert "exact_residual_scale" not in small_model(exact_history_scale=True).state_dict()  # no noise
+
+
+def test_auto_rotation_reference_chooses_from_the_exact_histories():
+    """ "auto" holds the rotation until `scale_fit_batches` training batches are seen, then keeps the
+    reference with the smaller rotation residual: "velocity" for steady screw motions (restarting the scale
+    fit), "hold" for an orientation that only jitters about a fixed one."""
+    torch.manual_seed(0)
+    screw = small_model(rotation_reference="auto", scale_fit_batches=3)
+    assert screw.rotation_reference == "auto"
+    g = torch.Generator().manual_seed(0)
+    for i in range(3):
+        history, future = constant_velocity_batch(32, g)
+        screw.compute_loss(history, future)
+        assert screw.rotation_reference == ("auto" if i < 2 else "velocity")
+    assert int(screw.scale_batches_seen) == 1  # the scale fit restarted, against the chosen reference
+
+    jitter = small_model(rotation_reference="auto", scale_fit_batches=3)
+    for _ in range(3):
+        history, future = constant_velocity_batch(32, g)
+        poses = torch.cat([history, future], 1)
+        turn = axis_angle_quat(0.05 * torch.randn(*poses.shape[:2], 3, generator=g))
+        poses = torch.cat([poses[..., :3], quat_canonical(turn)], -1)  # orientation jitters about identity
+        jitter.compute_loss(poses[:, :2], poses[:, 2:])
+    assert jitter.rotation_reference == "hold" and int(jitter.scale_batches_seen) == 3
+    with pytest.raises(ValueError, match="rotation_reference must be one of"):
+        small_model(rotation_reference="spin")

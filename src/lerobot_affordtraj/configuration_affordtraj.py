@@ -32,7 +32,7 @@ PRESETS: dict[str, dict] = {
 
 TRAJECTORY_SOURCES = ("ground_truth", "noised", "predicted")
 POSE_DENOISERS = ("mlp", "unet")
-POSE_ROTATION_REFERENCES = ("hold", "velocity")
+POSE_ROTATION_REFERENCES = ("auto", "hold", "velocity")
 
 
 @dataclass(frozen=True)
@@ -101,6 +101,8 @@ LEGACY_FIELD_VALUES: dict[str, object] = {
     "pose_condition_on_state_velocity": False,
     "pose_loss_repeats": 4,
     "pose_optimizer_lr": None,
+    "pose_exact_history_scale": False,
+    "pose_rotation_reference": "velocity",
 }
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
@@ -185,9 +187,12 @@ class AffordTrajConfig(PreTrainedConfig):
         pose_denoiser: Denoiser of the pose-trajectory model: "mlp" (a residual MLP over the flattened
             H x 6 sequence; cheap at H = 4) or "unet" (the paper's FiLM 1D U-Net).
         pose_rotation_reference: What the pose model's rotation residual is measured from: "hold" (the
-            last orientation held; objects that slide or are carried mostly keep it) or "velocity" (the
-            last angular velocity continued, as the translation always is). Checkpoints saved before this
-            option used "velocity" and keep it when loaded (docs/pose_model.md).
+            last orientation held: pushed or poked objects mostly keep it), "velocity" (the last angular
+            velocity continued, as the translation always is: objects carried by the gripper turn
+            smoothly), or "auto" (the one of the two whose rotation error is smaller on the exact
+            histories of the first `pose_scale_fit_batches` training batches; logged, and stored with
+            the weights). Checkpoints saved before this option used "velocity" and keep it when loaded;
+            a loaded checkpoint's config names the reference its weights use (docs/pose_model.md).
         pose_prediction_type: What the pose denoiser predicts: "epsilon" (the injected noise, the paper's
             loss) or "sample" (the clean scaled residual; no 1/sqrt(alpha_bar) amplification of its error
             at high noise; the default, measured better on four tasks). Checkpoints saved before this
@@ -219,6 +224,11 @@ class AffordTrajConfig(PreTrainedConfig):
         pose_history_noise_prob: Fraction of training samples whose history is noised (0: off). The pose
             model is told which samples are noised, and at inference whether the poses are tracked
             (`pose_tracked_history`).
+        pose_exact_history_scale: Exact and noised pose histories get residual scales of their own. With
+            one shared scale the tracker noise sets it, and an exact history's sub-millimetre correction is
+            a few hundredths of a unit; with its own it is a unit-size target. Needs
+            history noise (without it every history is exact and the one scale is theirs). False: one
+            scale, as every checkpoint before the option (docs/pose_model.md).
         pose_tracked_history: At inference the object poses come from a 6-D tracker with noise like the
             augmentation's (real arms, perception) rather than exact (simulation's ground truth).
         pose_initial_noise: Initial DDIM noise of the pose model at inference: "zero" (the centre of
@@ -316,7 +326,7 @@ class AffordTrajConfig(PreTrainedConfig):
 
     # Pose-trajectory diffusion model ("traj", "spot" and "full").
     pose_denoiser: str = "mlp"
-    pose_rotation_reference: str = "hold"
+    pose_rotation_reference: str = "auto"
     pose_prediction_type: str = "sample"
     pose_down_dims: tuple[int, ...] = (64, 128, 256)
     pose_step_embed_dim: int = 64
@@ -331,6 +341,7 @@ class AffordTrajConfig(PreTrainedConfig):
     pose_history_noise_mm: float = 2.0
     pose_history_noise_deg: float = 1.0
     pose_history_noise_prob: float = 0.5
+    pose_exact_history_scale: bool = True
     pose_tracked_history: bool = False
     pose_initial_noise: str = "zero"
     pose_loss_weight: float = 1.0

@@ -295,6 +295,7 @@ class AffordTrajModel(nn.Module):
                 history_noise_mm=config.pose_history_noise_mm,
                 history_noise_deg=config.pose_history_noise_deg,
                 history_noise_prob=config.pose_history_noise_prob,
+                exact_history_scale=config.pose_exact_history_scale,
             )
         if spec.trajectory is not None:
             self.trajectory_encoder = AffordTrajTrajectoryEncoder(

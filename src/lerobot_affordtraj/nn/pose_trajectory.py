@@ -42,6 +42,9 @@ DENOISERS = ("unet", "mlp")
 #: What the rotation residual is taken against: the last rotation continued at its last angular velocity
 #: ("velocity"), or the last rotation held ("hold": objects that mostly slide keep their orientation).
 ROTATION_REFERENCES = ("velocity", "hold")  # index = the stored `rotation_reference_code`
+#: Chosen from the training data: the reference whose rotation residual is smaller on the exact histories of
+#: the first `scale_fit_batches` batches (held until then); stored as code -1 until chosen.
+AUTO_REFERENCE = "auto"
 #: What the denoiser predicts: the injected noise ("epsilon", the paper's eq:traj_loss) or the clean
 #: residual ("sample"): an x0 estimate read off an epsilon prediction at high noise is the prediction
 #: divided by sqrt(alpha_bar) (~0.15 at the last step), which amplifies its error.
@@ -124,6 +127,10 @@ class PoseTrajectoryDiffusion(nn.Module):
             `metres_per_unit` (the poses' unit in metres), a buffer the policy sets from the dataset stats.
             With noise on, the condition carries one more value, 1 for a noised history and 0 for an exact
             one, so one model serves exact poses (simulation) and tracked ones (`sample(noisy_history=...)`).
+        exact_history_scale: Exact and noised histories get residual scales of their own (each fitted on
+            its own samples). With one shared scale the tracker noise sets it (about 5 mm at k = 1 under
+            2 mm / 1° noise), so an exact history's sub-millimetre correction is a few hundredths of a unit;
+            with its own scale it is a unit-size target. Without history noise: one scale (all are exact).
     """
 
     def __init__(
@@ -153,6 +160,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         history_noise_prob: float = 0.0,
         rotation_reference: str = "velocity",
         prediction_type: str = "epsilon",
+        exact_history_scale: bool = False,
     ):
         super().__init__()
         from diffusers.schedulers.scheduling_ddim import DDIMScheduler
@@ -163,16 +171,18 @@ class PoseTrajectoryDiffusion(nn.Module):
             )
         if denoiser not in DENOISERS:
             raise ValueError(f"pose denoiser must be one of {DENOISERS}, got {denoiser!r}.")
-        if rotation_reference not in ROTATION_REFERENCES:
+        if rotation_reference not in (*ROTATION_REFERENCES, AUTO_REFERENCE):
             raise ValueError(
-                f"rotation_reference must be one of {ROTATION_REFERENCES}, got {rotation_reference!r}."
+                f"rotation_reference must be one of {(*ROTATION_REFERENCES, AUTO_REFERENCE)}, "
+                f"got {rotation_reference!r}."
             )
         # Persistent, so the weights say which reference they were trained with; checkpoints written before
         # the option lack it and load as "velocity" (what they used), see `_fill_rotation_reference`.
-        self.register_buffer(
-            "rotation_reference_code",
-            torch.tensor(ROTATION_REFERENCES.index(rotation_reference), dtype=torch.long),
-        )
+        auto = rotation_reference == AUTO_REFERENCE
+        code = -1 if auto else ROTATION_REFERENCES.index(rotation_reference)
+        self.register_buffer("rotation_reference_code", torch.tensor(code, dtype=torch.long))
+        if auto:  # mean square of the exact histories' rotation residual against each reference
+            self.register_buffer("auto_rotation_sq_mean", torch.zeros(len(ROTATION_REFERENCES)))
         if prediction_type not in PREDICTION_TYPES:
             raise ValueError(f"prediction_type must be one of {PREDICTION_TYPES}, got {prediction_type!r}.")
         # Persistent as well: checkpoints written before the option predicted the noise.
@@ -199,6 +209,11 @@ class PoseTrajectoryDiffusion(nn.Module):
         self.history_noise = (history_noise_mm, history_noise_deg, history_noise_prob)
         self.register_buffer("metres_per_unit", torch.tensor(float("nan")))
         self.noise_flag = history_noise_prob > 0 and (history_noise_mm > 0 or history_noise_deg > 0)
+        # Without history noise every history is exact: the one scale is theirs.
+        self.exact_history_scale = bool(exact_history_scale) and self.noise_flag
+        if self.exact_history_scale:
+            self.register_buffer("exact_residual_scale", torch.ones(horizon, RESIDUAL_DIM))
+            self.register_buffer("exact_residual_sq_mean", torch.zeros(horizon, RESIDUAL_DIM))
         cond_dim = history * 7 + RESIDUAL_DIM + extra_cond_dim + delta_cond_dim + int(self.noise_flag)
         if denoiser == "unet":
             if horizon % (2 ** (len(down_dims) - 1)) != 0:
@@ -225,7 +240,9 @@ class PoseTrajectoryDiffusion(nn.Module):
 
     @property
     def rotation_reference(self) -> str:
-        return ROTATION_REFERENCES[int(self.rotation_reference_code)]
+        """The reference in use: "velocity", "hold", or "auto" until the training chose (held until then)."""
+        code = int(self.rotation_reference_code)
+        return AUTO_REFERENCE if code < 0 else ROTATION_REFERENCES[code]
 
     @property
     def prediction_type(self) -> str:
@@ -238,8 +255,11 @@ class PoseTrajectoryDiffusion(nn.Module):
             state_dict[key] = torch.tensor(PREDICTION_TYPES.index("epsilon"), dtype=torch.long)
         self.scheduler.register_to_config(prediction_type=PREDICTION_TYPES[int(state_dict[key])])
 
-    @staticmethod
-    def _fill_rotation_reference(state_dict, prefix, *args, **kwargs) -> None:
+    def _fill_rotation_reference(self, state_dict, prefix, *args, **kwargs) -> None:
+        """Older weights lack the code (they used "velocity"); the statistics "auto" chose from are dropped
+        when this model was built with the chosen reference (a config saved after loading names it)."""
+        if not hasattr(self, "auto_rotation_sq_mean"):
+            state_dict.pop(prefix + "auto_rotation_sq_mean", None)
         key = prefix + "rotation_reference_code"
         if key not in state_dict:
             logger.info(
@@ -252,7 +272,7 @@ class PoseTrajectoryDiffusion(nn.Module):
         """(B, H, 7) the poses a zero residual means: constant-velocity translation, and the rotation
         continued at its last angular velocity or held (`rotation_reference`)."""
         ref = constant_velocity(history, self.horizon)
-        if self.rotation_reference == "hold":
+        if self.rotation_reference != "velocity":  # hold, or auto before the training chose
             ref = torch.cat([ref[..., :3], history[:, -1:, 3:].expand(-1, self.horizon, -1)], dim=-1)
         return ref
 
@@ -266,19 +286,80 @@ class PoseTrajectoryDiffusion(nn.Module):
         q = quat_mul(rotvec_to_quat(residual[..., 3:]), reference[..., 3:])
         return torch.cat([reference[..., :3] + residual[..., :3], quat_canonical(q)], dim=-1)
 
-    def _fit_scale(self, residual: Tensor, mask: Tensor, delta_cond: Tensor | None) -> None:
-        """Running RMS of the residuals (and of `delta_cond`) over the first `scale_fit_batches` batches."""
+    def _fit_scale(self, residual: Tensor, mask: Tensor, delta_cond: Tensor | None, noisy: Tensor) -> None:
+        """Running RMS of the residuals (and of `delta_cond`) over the first `scale_fit_batches` batches;
+        with `exact_history_scale`, `residual_scale` from the noised samples and `exact_residual_scale`
+        from the exact ones."""
         if int(self.scale_batches_seen) >= self.scale_fit_batches or not mask.any(0).all():
             return
-        w = mask.to(residual.dtype)[..., None]
-        sq = (residual.detach().pow(2) * w).sum(0) / w.sum(0)
-        n = self.scale_batches_seen.to(sq.dtype)
-        self.residual_sq_mean.copy_((self.residual_sq_mean * n + sq) / (n + 1))
+        if self.exact_history_scale:
+            exact = mask & ~noisy[:, None]
+            mask = mask & noisy[:, None]
+            if not (mask.any(0).all() and exact.any(0).all()):
+                return
+            self.exact_residual_sq_mean.copy_(
+                self._running_sq_mean(self.exact_residual_sq_mean, residual, exact)
+            )
+            self.exact_residual_scale.copy_(self.exact_residual_sq_mean.sqrt().clamp_min(self.min_scale))
+        self.residual_sq_mean.copy_(self._running_sq_mean(self.residual_sq_mean, residual, mask))
         if self.delta_cond_dim and delta_cond is not None:  # None: `_condition` names the missing input
+            n = self.scale_batches_seen.to(delta_cond.dtype)
             self.delta_sq_mean.copy_((self.delta_sq_mean * n + delta_cond.detach().pow(2).mean(0)) / (n + 1))
             self.delta_scale.copy_(self.delta_sq_mean.sqrt().clamp_min(1e-6))
         self.scale_batches_seen += 1
         self.residual_scale.copy_(self.residual_sq_mean.sqrt().clamp_min(self.min_scale))
+
+    def _running_sq_mean(self, running: Tensor, residual: Tensor, mask: Tensor) -> Tensor:
+        """`running` (H, 6) updated with this batch's masked mean of squares (one more batch seen)."""
+        w = mask.to(residual.dtype)[..., None]
+        sq = (residual.detach().pow(2) * w).sum(0) / w.sum(0)
+        n = self.scale_batches_seen.to(sq.dtype)
+        return (running * n + sq) / (n + 1)
+
+    def _scale(self, noisy: Tensor) -> Tensor:
+        """(B, H, 6) or (H, 6): the residual scale of each sample's kind of history (noised or exact)."""
+        if not self.exact_history_scale:
+            return self.residual_scale
+        return torch.where(noisy[:, None, None], self.residual_scale, self.exact_residual_scale)
+
+    def _choose_rotation_reference(self, history: Tensor, future: Tensor, future_mask: Tensor | None) -> None:
+        """With "auto": over the first `scale_fit_batches` batches, the mean square of the exact rotation
+        residual against constant angular velocity and against the held orientation; then the smaller one
+        becomes the reference. Choosing "velocity" restarts the scale fit, which so far measured "hold"."""
+        valid = torch.ones(future.shape[:2], dtype=torch.bool, device=future.device)
+        valid = valid if future_mask is None else future_mask.to(torch.bool)
+        if not valid.any():
+            return
+        cv = constant_velocity(history, self.horizon)
+        held = history[:, -1:, 3:].expand(-1, self.horizon, -1)
+        sq = torch.stack(
+            [
+                self.residuals(future, cv)[..., 3:].pow(2).sum(-1)[valid].mean(),
+                self.residuals(future, torch.cat([cv[..., :3], held], -1))[..., 3:]
+                .pow(2)
+                .sum(-1)[valid]
+                .mean(),
+            ]
+        ).detach()
+        n = self.scale_batches_seen.to(sq.dtype)
+        self.auto_rotation_sq_mean.copy_((self.auto_rotation_sq_mean * n + sq) / (n + 1))
+        if int(self.scale_batches_seen) + 1 < self.scale_fit_batches:
+            return
+        code = int(self.auto_rotation_sq_mean.argmin())
+        rms = self.auto_rotation_sq_mean.sqrt().rad2deg().tolist()
+        logger.info(
+            "pose model: rotation reference %r (exact-history rotation residual RMS over %d batches: "
+            "velocity %.3f deg, hold %.3f deg)",
+            ROTATION_REFERENCES[code],
+            self.scale_fit_batches,
+            *rms,
+        )
+        self.rotation_reference_code.fill_(code)
+        if ROTATION_REFERENCES[code] == "velocity":  # the scales so far were fitted against "hold"
+            self.residual_sq_mean.zero_()
+            if self.exact_history_scale:
+                self.exact_residual_sq_mean.zero_()
+            self.scale_batches_seen.zero_()
 
     def _noisy_history(self, history: Tensor) -> tuple[Tensor, Tensor]:
         """(history with noise on a random `history_noise_prob` of the samples, (B,) bool noised)."""
@@ -359,6 +440,8 @@ class PoseTrajectoryDiffusion(nn.Module):
                 for a model whose inputs are tiny.
         """
         self._check_history(history)
+        if self.training and self.rotation_reference == AUTO_REFERENCE:
+            self._choose_rotation_reference(history, future, future_mask)
         if repeats > 1:
             history, future = history.repeat_interleave(repeats, 0), future.repeat_interleave(repeats, 0)
             future_mask = None if future_mask is None else future_mask.repeat_interleave(repeats, 0)
@@ -375,8 +458,8 @@ class PoseTrajectoryDiffusion(nn.Module):
         )
         raw = self.residuals(future, self.reference(history))
         if self.training:
-            self._fit_scale(raw, mask, delta_cond)
-        x0 = raw / self.residual_scale
+            self._fit_scale(raw, mask, delta_cond, noisy)
+        x0 = raw / self._scale(noisy)
         cond = self._condition(history, extra_cond, noisy, delta_cond)
         noise = torch.randn_like(x0)
         t = torch.randint(0, self.scheduler.config.num_train_timesteps, (x0.shape[0],), device=x0.device)
@@ -416,4 +499,4 @@ class PoseTrajectoryDiffusion(nn.Module):
         for t in self.scheduler.timesteps:
             ts = torch.full((shape[0],), int(t), dtype=torch.long, device=cond.device)
             x = self.scheduler.step(self.denoiser(x, ts, global_cond=cond), t, x, eta=0.0).prev_sample
-        return self.apply_residuals(x * self.residual_scale, self.reference(history))
+        return self.apply_residuals(x * self._scale(flag), self.reference(history))
