@@ -101,6 +101,7 @@ def test_pose_model_trained_by_lerobot_train_beats_hold_last_on_late_motion(tmp_
     print(proc.stdout[-3000:])
     record = json.loads((report / "pose_eval.json").read_text())
     assert (report / "pose_eval.png").stat().st_size > 10_000 and (report / "pose_eval.md").exists()
+    assert record["tracked_history"] == {"ground-truth": False, "noisy (2 mm, 1 deg)": True}
     moving = record["results"]["ground-truth"]["moving"]
     assert moving["frames"] >= 4 * 5
     for k in range(1, 5):

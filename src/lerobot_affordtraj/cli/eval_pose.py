@@ -8,7 +8,8 @@ Translation (mm) and rotation (deg) error at each k = 1..H of the checkpoint's p
 the last pose and of constant-velocity extrapolation, with 95 % intervals (bootstrap over episodes),
 on all frames, on the frames where the object moves, and around the onset of its motion; once with
 the ground-truth pose history and once with tracker-like noise on it (`--history_noise_mm`,
-`--history_noise_deg`). Writes `pose_eval.md` (tables), `pose_eval.json` (every number) and
+`--history_noise_deg`; the pose model is told that history is tracked, `pose_tracked_history`, as a
+policy fed by a 6-D tracker is configured). Writes `pose_eval.md` (tables), `pose_eval.json` (every number) and
 `pose_eval.png` (error against episode step t for each k). See `lerobot_affordtraj.pose_eval`.
 """
 
@@ -210,6 +211,8 @@ def run(cfg: EvalPoseConfig) -> dict:
         )
     results, curves = {}, {}
     for name, (mm, deg) in runs.items():
+        # As a policy fed by a 6-D tracker is configured: the pose model is told its history is tracked.
+        predictor.policy.config.pose_tracked_history = bool(mm or deg)
         rng = torch.Generator().manual_seed(cfg.noise_seed)
         errors = []
         for episode in progress(episodes, desc=f"pose eval, {name} history", unit="episode"):
@@ -233,6 +236,7 @@ def run(cfg: EvalPoseConfig) -> dict:
             k: getattr(predictor.policy.config, k)
             for k in ("conditioning", "pose_denoiser", "pose_num_inference_steps", "pose_condition_on_state")
         },
+        "tracked_history": {name: bool(mm or deg) for name, (mm, deg) in runs.items()},
         "results": results,
         "beats_trivial_on_moving_frames": {
             name: {m: beats_trivial(s, "moving", m) for m in ("translation_mm", "rotation_deg")}
