@@ -9,8 +9,8 @@ the last pose and of constant-velocity extrapolation, with 95 % intervals (boots
 on all frames, on the frames where the object moves, and around the onset of its motion; once with
 the ground-truth pose history and once with tracker-like noise on it (`--history_noise_mm`,
 `--history_noise_deg`; the pose model is told that history is tracked, `pose_tracked_history`, as a
-policy fed by a 6-D tracker is configured). Writes `pose_eval.md` (tables), `pose_eval.json` (every number) and
-`pose_eval.png` (error against episode step t for each k). See `lerobot_affordtraj.pose_eval`.
+policy fed by a 6-D tracker is configured). Writes `pose_eval.md` (tables), `pose_eval.json` (every
+number) and `pose_eval.png` (error against episode step t for each k). See `lerobot_affordtraj.pose_eval`.
 """
 
 import json
