@@ -60,6 +60,7 @@ def test_action_loss_ignores_dropped_samples_and_pose_loss_uses_them(synthetic_d
     dropped = torch.tensor([_frame(i) >= LENGTH - 7 for i in INDICES])
     pose_model = policy.model.pose_model
     pose_model.scale_batches_seen.fill_(pose_model.scale_fit_batches)  # scales frozen: calls comparable
+    pose_model.rotation_reference_code.fill_(1)  # and "auto"'s choice made ("hold")
 
     def losses(b):
         torch.manual_seed(7)
