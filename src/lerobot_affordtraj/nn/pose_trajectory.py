@@ -271,8 +271,13 @@ class PoseTrajectoryDiffusion(nn.Module):
     def reference(self, history: Tensor) -> Tensor:
         """(B, H, 7) the poses a zero residual means: constant-velocity translation, and the rotation
         continued at its last angular velocity or held (`rotation_reference`)."""
+        # "hold" also while "auto" has not chosen yet.
+        return self._reference(history, "velocity" if self.rotation_reference == "velocity" else "hold")
+
+    def _reference(self, history: Tensor, rotation: str) -> Tensor:
+        """(B, H, 7) constant-velocity translation with the rotation continued ("velocity") or held."""
         ref = constant_velocity(history, self.horizon)
-        if self.rotation_reference != "velocity":  # hold, or auto before the training chose
+        if rotation == "hold":
             ref = torch.cat([ref[..., :3], history[:, -1:, 3:].expand(-1, self.horizon, -1)], dim=-1)
         return ref
 
@@ -330,15 +335,10 @@ class PoseTrajectoryDiffusion(nn.Module):
         valid = valid if future_mask is None else future_mask.to(torch.bool)
         if not valid.any():
             return
-        cv = constant_velocity(history, self.horizon)
-        held = history[:, -1:, 3:].expand(-1, self.horizon, -1)
         sq = torch.stack(
             [
-                self.residuals(future, cv)[..., 3:].pow(2).sum(-1)[valid].mean(),
-                self.residuals(future, torch.cat([cv[..., :3], held], -1))[..., 3:]
-                .pow(2)
-                .sum(-1)[valid]
-                .mean(),
+                self.residuals(future, self._reference(history, r))[..., 3:].pow(2).sum(-1)[valid].mean()
+                for r in ROTATION_REFERENCES
             ]
         ).detach()
         n = self.scale_batches_seen.to(sq.dtype)
