@@ -314,7 +314,7 @@ def test_trajectory_source_variants_are_cells_of_their_own_compared_paired(tmp_p
         compare_variants([gt], "trajectory_training_source", tmp_path)
 
 
-def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsys):
+def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsys, monkeypatch):
     """`--pose_optimizer_lr` keys the cells of the methods with a pose model (not dp3's), passes to
     `lerobot-train`, gets its own folder when not the default; a record from before the option reads the rate
     from its policy config (None: the shared rate), so a re-run at today's rate is a new cell and `--report`
@@ -334,6 +334,8 @@ def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsy
         train_command,
     )
 
+    # a protocol rate of its own for one task (none today: the mechanism is what is tested)
+    monkeypatch.setitem(CPU_POSE_LR, "StackCube-v1", 1e-4)
     slow = BenchmarkSettings(pose_optimizer_lr=1e-4)
     assert cell_key("PushCube-v1", "full", 0, slow)[POSE_LR] == 1e-4
     assert cell_key("PushCube-v1", "dp3", 0, slow)[POSE_LR] is None

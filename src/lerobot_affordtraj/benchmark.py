@@ -91,9 +91,10 @@ VALIDATION_SEED = 150_000
 #: The key field of the pose model's learning rate, and the rate the policy trains it at by default.
 POSE_LR = "pose_optimizer_lr"
 DEFAULT_POSE_LR = next(f.default for f in fields(AffordTrajConfig) if f.name == POSE_LR)
-#: CPU protocol: the pose model's rate per task where it is not the default, chosen on the development demos
-#: (docs/pose_model.md, "A learning rate of its own"): StackCube's carried-and-placed cube over-fits at 1e-3.
-CPU_POSE_LR = {"StackCube-v1": 1e-4}
+#: CPU protocol: the pose model's rate per task where it is not the policy's default (none today). StackCube's
+#: 1e-4, chosen on the development demos under the previous pose options, was dropped once its model at the
+#: default beat both trivial predictors in translation at every k (docs/pose_model.md).
+CPU_POSE_LR: dict[str, float] = {}
 #: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
 RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
 
