@@ -51,7 +51,7 @@ def test_report_table_and_chart(tmp_path):
     assert (
         "| DP3 (ours) | 10/10" not in text and "| DP3 (ours) | 0/10 = 0 [0, 28] | 5/10 = 50 [24, 76]" in text
     )
-    assert "| AffordTrajDP (ours) | — | 10/10 = 100 [72, 100] | 100.0 (1 tasks) |" in text
+    assert "| AffordTrajDP (ours) | — | 10/10 = 100 [72, 100] | 100.0 (1 task) |" in text
     assert "| AffordTrajDP (paper) | 92.0 ± 8.7 | 100.0 ± 0.0 | 96.0 (all 6 tasks: 70.0) |" in text
     assert "| PushCube-v1 | AffordTrajDP | 0 | 10 | 5 | 0 | 0.0625 |" in text  # paired McNemar vs DP3
     assert png.stat().st_size > 10_000

@@ -850,7 +850,9 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
             cells.append(_fmt_cell(rs) if rs else "—")
             if rs:
                 rates.append(np.mean([r["success_rate"] for r in rs]))
-        avg = f"{100 * np.mean(rates):.1f}" + ("" if len(rates) == len(tasks) else f" ({len(rates)} tasks)")
+        avg = f"{100 * np.mean(rates):.1f}" + (
+            "" if len(rates) == len(tasks) else f" ({len(rates)} task{'s' if len(rates) > 1 else ''})"
+        )
         lines.append(f"| {METHOD_NAMES.get(m, m)} (ours) | " + " | ".join(cells) + f" | {avg} |")
     for m in methods:
         if m in PAPER_RESULTS:
