@@ -8,7 +8,8 @@ from dataclasses import replace
 
 import pytest
 
-from lerobot_affordtraj.benchmark import load_records, report
+from lerobot_affordtraj.benchmark import POSE_OPTIONS, load_records, pose_options, report
+from lerobot_affordtraj.configuration_affordtraj import CONDITIONING_MODES
 from lerobot_affordtraj.stats import mcnemar_exact, wilson_interval
 
 
@@ -26,8 +27,11 @@ def test_exact_mcnemar_and_wilson():
 
 
 def _record(task, method, seed, outcomes, commit="abc123"):
+    """A record as today's code writes it (its pose model, if any, under today's pose options)."""
     k = sum(outcomes)
+    options = {POSE_OPTIONS: pose_options()} if CONDITIONING_MODES[method].has_pose_model else {}
     return {
+        **options,
         "task": task,
         "method": method,
         "train_seed": seed,
@@ -389,3 +393,61 @@ def test_the_pose_models_rate_is_a_key_field_of_the_pose_methods(tmp_path, capsy
         run_benchmark(
             ["PushCube-v1"], ["full"], [0], replace(settings, pose_optimizer_lr=0.0), tmp_path, results
         )
+
+
+def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_report(
+    tmp_path, capsys, monkeypatch
+):
+    """A pose-model cell whose checkpoint trained under other pose options than today's defaults (read from
+    the record's policy config; a field it predates: the value it trained with) is another experiment: the
+    cell runs again, and `report` shows the re-run, marking a cell it holds only the earlier run of."""
+    from lerobot_affordtraj import benchmark
+    from lerobot_affordtraj.benchmark import (
+        BenchmarkSettings,
+        cell_key,
+        compare_variants,
+        current_cells,
+        is_current,
+        record_value,
+        run_benchmark,
+    )
+
+    settings = BenchmarkSettings()
+    key = cell_key("PegInsertionSide-v1", "full", 0, settings)
+    assert key[POSE_OPTIONS] == pose_options() and "pose_exact_history_scale=True" in pose_options()
+    assert cell_key("PegInsertionSide-v1", "dp3", 0, settings)[POSE_OPTIONS] is None
+    older = {  # written before the key field, by a checkpoint that predates pose_exact_history_scale
+        **{k: v for k, v in key.items() if k != POSE_OPTIONS},
+        **_record("PegInsertionSide-v1", "full", 0, [False] * 10, commit="0ld0ptions"),
+        "policy_config": {"pose_rotation_reference": "hold", "pose_optimizer_lr": 1e-3},
+    }
+    del older[POSE_OPTIONS]
+    options = record_value(older, POSE_OPTIONS)
+    assert "pose_exact_history_scale=False" in options and "pose_rotation_reference=hold" in options
+    assert not is_current(older) and is_current(_record("PegInsertionSide-v1", "dp3", 0, [True]))
+
+    results = tmp_path / "results.jsonl"
+    results.write_text(json.dumps(older) + "\n")
+    rerun = {**key, **_record("PegInsertionSide-v1", "full", 0, [True] * 5 + [False] * 5, commit="t0day")}
+    rerun["timings_s"] = {"train_s": 1.0, "eval_s": 1.0}
+    ran = []
+    monkeypatch.setattr(benchmark, "run_cell", lambda *args: ran.append(args) or rerun)
+    assert run_benchmark(["PegInsertionSide-v1"], ["full"], [0], settings, tmp_path, results) == [rerun]
+    assert len(ran) == 1 and "running" in capsys.readouterr().out
+    assert run_benchmark(["PegInsertionSide-v1"], ["full"], [0], settings, tmp_path, results) == []
+    assert "done earlier" in capsys.readouterr().out and len(ran) == 1
+
+    dp3 = {
+        **cell_key("PegInsertionSide-v1", "dp3", 0, settings),
+        **_record("PegInsertionSide-v1", "dp3", 0, [False] * 10),
+    }
+    records = [dp3, *load_records(results)]
+    assert current_cells(records) == [dp3, rerun]
+    assert current_cells([dp3, rerun, older]) == [dp3, rerun]  # a later-written older run does not win
+    text = report(records, tmp_path / "new")[0].read_text()
+    assert "| AffordTrajDP (ours) | 5/10 = 50 [24, 76] |" in text and "†" not in text
+    text = report([dp3, older], tmp_path / "old")[0].read_text()
+    assert "| AffordTrajDP (ours) | 0/10 = 0 [0, 28] † |" in text
+    assert "PegInsertionSide-v1 full (0ld0pti)" in text
+    compared = compare_variants(records, POSE_OPTIONS, tmp_path).read_text()
+    assert "only today's pose options succeeds" in compared and "| 10 | 0 | 5 | 0.0625 |" in compared

@@ -95,6 +95,12 @@ DEFAULT_POSE_LR = next(f.default for f in fields(AffordTrajConfig) if f.name == 
 #: 1e-4, chosen on the development demos under the previous pose options, was dropped once its model at the
 #: default beat both trivial predictors in translation at every k (docs/pose_model.md).
 CPU_POSE_LR: dict[str, float] = {}
+#: Key field of the methods with a pose model: the pose model's options whose defaults changed after cells
+#: had run (`LEGACY_FIELD_VALUES` but the rate, a key field of its own), as "name=value" pairs. A record
+#: without it reads them from its policy config (a field its checkpoint predates: the value it trained with),
+#: so a cell run before a change of these defaults is another experiment, re-run at today's.
+POSE_OPTIONS = "pose_options"
+POSE_OPTION_FIELDS = tuple(name for name in LEGACY_FIELD_VALUES if name != POSE_LR)
 #: The line `train_cell` writes into a cell's train.log before a resumed run's output, followed by the step.
 RESUME_MARK = "affordtraj-benchmark: resuming the training from step "
 
@@ -169,6 +175,17 @@ def pose_lr(task: str, settings: BenchmarkSettings) -> float:
     return CPU_POSE_LR.get(task, DEFAULT_POSE_LR)
 
 
+def pose_options(policy: dict | None = None) -> str:
+    """The `POSE_OPTIONS` text of a saved policy config (a field it lacks: `LEGACY_FIELD_VALUES`); None:
+    today's defaults."""
+    defaults = {f.name: f.default for f in fields(AffordTrajConfig)}
+    values = {
+        name: defaults[name] if policy is None else policy.get(name, LEGACY_FIELD_VALUES[name])
+        for name in POSE_OPTION_FIELDS
+    }
+    return " ".join(f"{name}={value}" for name, value in values.items())
+
+
 def resolve(task: str, settings: BenchmarkSettings) -> dict:
     """The concrete per-task values of `settings` (defaults of the CPU protocol filled in)."""
     return {
@@ -192,24 +209,53 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "prediction_type": settings.prediction_type,
         "trajectory_training_source": settings.trajectory_training_source,
         POSE_LR: pose_lr(task, settings) if CONDITIONING_MODES[method].has_pose_model else None,
+        POSE_OPTIONS: pose_options() if CONDITIONING_MODES[method].has_pose_model else None,
     }
 
 
 #: The value a key field of `cell_key` had in records written before the field existed.
-KEY_DEFAULTS = {"prediction_type": "epsilon", "trajectory_training_source": "ground_truth", POSE_LR: None}
+KEY_DEFAULTS = {
+    "prediction_type": "epsilon",
+    "trajectory_training_source": "ground_truth",
+    POSE_LR: None,
+    POSE_OPTIONS: None,
+}
 #: Key fields `--report` shows one value of per table (the others are other protocols, or variants that
 #: `--compare` sets side by side); the pose model's rate only for the methods with a pose model.
 REPORT_FILTERS = ("prediction_type", "trajectory_training_source", POSE_LR)
 
 
 def record_value(record: dict, name: str):
-    """A key field of a record, with the value it had before the field existed (the pose model's rate: from
-    the record's policy config, None for a method without a pose model)."""
-    if name == POSE_LR and name not in record:
+    """A key field of a record, with the value it had before the field existed (the pose model's rate and
+    options: from the record's policy config, None for a method without a pose model)."""
+    if name in (POSE_LR, POSE_OPTIONS) and name not in record:
         spec = CONDITIONING_MODES.get(record.get("method"))
+        if spec is None or not spec.has_pose_model:
+            return None
         policy = record.get("policy_config") or {}
-        return policy.get(POSE_LR) if spec is not None and spec.has_pose_model else None
+        return policy.get(POSE_LR) if name == POSE_LR else pose_options(policy)
     return record.get(name, KEY_DEFAULTS.get(name))
+
+
+def is_current(record: dict) -> bool:
+    """Whether a record's pose model (if it has one) trained under today's `POSE_OPTIONS`."""
+    return record_value(record, POSE_OPTIONS) in (None, pose_options())
+
+
+def current_cells(records: list[dict]) -> list[dict]:
+    """One record per cell of records that differ only in `POSE_OPTIONS`: the one at today's pose options
+    where there is one, else the last written (an older pose model, marked as such by `report`)."""
+    chosen: dict[tuple, dict] = {}
+    for r in records:
+        rest = tuple(
+            (k, record_value(r, k))
+            for k in cell_key(r["task"], r["method"], 0, BenchmarkSettings())
+            if k != POSE_OPTIONS
+        )
+        previous = chosen.get(rest)
+        if previous is None or is_current(r) or not is_current(previous):
+            chosen[rest] = r
+    return [r for r in records if any(r is c for c in chosen.values())]
 
 
 def in_report(record: dict, values: dict) -> bool:
@@ -830,6 +876,7 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
 
     if not records:
         raise ValueError("no benchmark records to report (run some cells first).")
+    records = current_cells(records)
     types = sorted({record_value(r, "prediction_type") for r in records})
     if len(types) > 1:
         raise ValueError(
@@ -847,7 +894,7 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
         cells, rates = [], []
         for t in tasks:
             rs = by.get((t, m), [])
-            cells.append(_fmt_cell(rs) if rs else "—")
+            cells.append((_fmt_cell(rs) + ("" if all(map(is_current, rs)) else " †")) if rs else "—")
             if rs:
                 rates.append(np.mean([r["success_rate"] for r in rs]))
         avg = f"{100 * np.mean(rates):.1f}" + (
@@ -867,6 +914,13 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
         f"`eval_seed`; several training seeds: mean ± std; action prediction type: {types[0]}. Paper: "
         "mean ± std over 5 seeds × 30 trials."
     )
+    older = [r for r in records if not is_current(r)]
+    if older:
+        which = ", ".join(f"{r['task']} {r['method']} ({r['git_commit'][:7]})" for r in older)
+        legend += (
+            f" †: the cell's pose model trained under earlier pose options than today's ({pose_options()}): "
+            f"{which}; re-running the cell replaces it here."
+        )
     lines += ["", legend, ""]
     tests = []
     for t in tasks:
@@ -937,9 +991,13 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
         raise ValueError(f"--compare={field!r}: choose a varied key field, one of {sorted(KEY_DEFAULTS)}.")
 
     def reference_of(task: str):  # today's default (the pose model's rate: the task's protocol rate)
+        if field == POSE_OPTIONS:
+            return pose_options()
         return pose_lr(task, BenchmarkSettings()) if field == POSE_LR else getattr(BenchmarkSettings(), field)
 
-    reference_name = "the protocol rate" if field == POSE_LR else getattr(BenchmarkSettings(), field)
+    reference_name = {POSE_LR: "the protocol rate", POSE_OPTIONS: "today's pose options"}.get(
+        field, getattr(BenchmarkSettings(), field, None)
+    )
     groups: dict[tuple, dict] = {}
     for r in records:
         rest = tuple(

@@ -24,6 +24,7 @@ from ..benchmark import (
     REPORT_FILTERS,
     BenchmarkSettings,
     compare_variants,
+    current_cells,
     in_report,
     load_records,
     report,
@@ -87,7 +88,13 @@ def run(cfg: BenchmarkConfig) -> None:
                 f"{len(records) - len(shown)} records of another protocol or variant left out "
                 f"(this table: {this})"
             )
-        md, png = report(shown, out_dir)
+        current = current_cells(shown)
+        if len(current) < len(shown):
+            print(
+                f"{len(shown) - len(current)} records left out: their cells were re-run at today's "
+                "pose options"
+            )
+        md, png = report(current, out_dir)
         print(md.read_text())
         print(f"table: {md.resolve()}\nchart: {png.resolve()}")
         return
