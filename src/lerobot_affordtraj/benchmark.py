@@ -237,6 +237,15 @@ def record_value(record: dict, name: str):
     return record.get(name, KEY_DEFAULTS.get(name))
 
 
+def key_without(record: dict, field: str) -> tuple:
+    """A record's cell key but one key field, as (name, value) pairs: what its variants have in common."""
+    return tuple(
+        (k, record_value(record, k))
+        for k in cell_key(record["task"], record["method"], 0, BenchmarkSettings())
+        if k != field
+    )
+
+
 def is_current(record: dict) -> bool:
     """Whether a record's pose model (if it has one) trained under today's `POSE_OPTIONS`."""
     return record_value(record, POSE_OPTIONS) in (None, pose_options())
@@ -247,11 +256,7 @@ def current_cells(records: list[dict]) -> list[dict]:
     where there is one, else the last written (an older pose model, marked as such by `report`)."""
     chosen: dict[tuple, dict] = {}
     for r in records:
-        rest = tuple(
-            (k, record_value(r, k))
-            for k in cell_key(r["task"], r["method"], 0, BenchmarkSettings())
-            if k != POSE_OPTIONS
-        )
+        rest = key_without(r, POSE_OPTIONS)
         previous = chosen.get(rest)
         if previous is None or is_current(r) or not is_current(previous):
             chosen[rest] = r
@@ -1000,11 +1005,7 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
     )
     groups: dict[tuple, dict] = {}
     for r in records:
-        rest = tuple(
-            (k, record_value(r, k))
-            for k in cell_key(r["task"], r["method"], 0, BenchmarkSettings())
-            if k != field
-        )
+        rest = key_without(r, field)
         groups.setdefault(rest, {})[record_value(r, field)] = r
     header = (
         f"| task | method | training seed | `{field}` | successes | 95 % Wilson | paired episodes "
