@@ -596,9 +596,8 @@ def _other_pose_model(policy: dict, pose_optimizer_lr: float | None = None) -> b
     spec = CONDITIONING_MODES.get(policy.get("conditioning"))
     if spec is None or not spec.has_pose_model:
         return False
-    defaults = {f.name: f.default for f in fields(AffordTrajConfig) if f.name in LEGACY_FIELD_VALUES}
-    defaults[POSE_LR] = DEFAULT_POSE_LR if pose_optimizer_lr is None else pose_optimizer_lr
-    return any(policy.get(name, old) != defaults[name] for name, old in LEGACY_FIELD_VALUES.items())
+    rate = DEFAULT_POSE_LR if pose_optimizer_lr is None else pose_optimizer_lr
+    return pose_options(policy) != pose_options() or policy.get(POSE_LR, LEGACY_FIELD_VALUES[POSE_LR]) != rate
 
 
 def _bar_seconds(log: str, steps: int) -> float | None:
