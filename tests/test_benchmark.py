@@ -103,7 +103,7 @@ def test_benchmark_end_to_end_resumes_and_reports(tmp_path):
     from .helpers import BIN, CLI_TIMEOUT_S, offline_env, run_cli
 
     out = tmp_path / "bench"
-    full = out / "cells" / "pushcube" / "full" / "seed0"
+    full = out / "cells" / "pushcube" / "full-steps20" / "seed0"  # not the protocol's 2400 steps
     # An interrupted earlier run of the `full` cell without a checkpoint: its directory is removed.
     stale = full / "train"
     stale.mkdir(parents=True)
@@ -451,3 +451,71 @@ def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_
     assert "PegInsertionSide-v1 full (0ld0pti)" in text
     compared = compare_variants(records, POSE_OPTIONS, tmp_path).read_text()
     assert "only today's pose options succeeds" in compared and "| 10 | 0 | 5 | 0.0625 |" in compared
+
+
+def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(tmp_path, monkeypatch):
+    """`--steps_grid` runs each cell once per step count (its own folder), refuses the final seed range;
+    `--compare=steps` tables and plots validation success against steps and picks the step count with
+    the most successes over the methods (ties: fewer); `--report` refuses a sweep."""
+    from lerobot_affordtraj import benchmark as bench
+    from lerobot_affordtraj.benchmark import (
+        VALIDATION_SEED,
+        BenchmarkSettings,
+        cell_dir_name,
+        chosen_steps,
+        eval_dir_name,
+        steps_curve,
+    )
+    from lerobot_affordtraj.cli.benchmark import main
+
+    def swept(method, steps, k, n=10, seed0=VALIDATION_SEED):
+        r = _record("PokeCube-v1", method, 0, [True] * k + [False] * (n - k))
+        r["per_seed"] = {str(seed0 + i): ok for i, ok in enumerate(r["per_seed"].values())}
+        return {**r, "steps": steps, "eval_seed": seed0, "loss_curve": [[50, 1.0], [steps, 0.1]]}
+
+    records = [swept("dp3", 1200, 2), swept("full", 1200, 3), swept("dp3", 2400, 5), swept("full", 2400, 4)]
+    records += [swept("dp3", 4800, 6), swept("full", 4800, 3)]  # 9 successes, as at 2400: the fewer steps
+    assert chosen_steps(records) == {"PokeCube-v1": 2400}
+    md, png = steps_curve(records, tmp_path)
+    text = md.read_text()
+    assert "| PokeCube-v1 | DP3 | 0 | 2400 (chosen) | 5/10 |" in text and "PokeCube-v1 2400" in text
+    assert png.stat().st_size > 10_000
+    with pytest.raises(ValueError, match="several step counts.*--compare=steps"):
+        report(records, tmp_path)
+    on_final = [swept("dp3", 1200, 2, seed0=200000), swept("dp3", 2400, 5, seed0=200000)]
+    with pytest.raises(ValueError, match="final seed range"):
+        steps_curve(on_final, tmp_path)
+    with pytest.raises(ValueError, match="more than one step count"):
+        steps_curve(records[:1], tmp_path)
+
+    # each step count is a cell of its own folder; the protocol's count shares the protocol cell's training
+    assert cell_dir_name("PokeCube-v1", "full", BenchmarkSettings(steps=1200)) == "full-steps1200"
+    assert cell_dir_name("PokeCube-v1", "full", BenchmarkSettings(steps=2400)) == "full"
+    assert eval_dir_name(BenchmarkSettings()) == "eval"
+    assert eval_dir_name(BenchmarkSettings(eval_seed=VALIDATION_SEED)) == f"eval-{VALIDATION_SEED}"
+
+    ran = []
+    monkeypatch.setattr(
+        bench,
+        "run_cell",
+        lambda t, m, s, settings, out: (
+            ran.append(settings.steps)
+            or {
+                **swept(m, settings.steps, 1),
+                **bench.cell_key(t, m, s, settings),
+                "timings_s": {"train_s": 1, "eval_s": 1},
+            }
+        ),
+    )
+    results = tmp_path / "validation.jsonl"
+    common = ["--tasks=PokeCube-v1", "--methods=dp3", f"--results={results}", f"--output_dir={tmp_path}"]
+    with pytest.raises(SystemExit, match="final range.*--eval_seed=150000"):
+        main([*common, "--steps_grid=1200,2400"])
+    with pytest.raises(SystemExit, match="not both"):
+        main([*common, "--steps_grid=1200,2400", "--steps=20", f"--eval_seed={VALIDATION_SEED}"])
+    with pytest.raises(SystemExit, match="two or more positive"):
+        main([*common, "--steps_grid=1200", f"--eval_seed={VALIDATION_SEED}"])
+    main([*common, "--steps_grid=2400,1200", f"--eval_seed={VALIDATION_SEED}", "--eval_episodes=10"])
+    assert ran == [1200, 2400] and [r["steps"] for r in load_records(results)] == [1200, 2400]
+    main([*common, "--steps_grid=2400,1200", f"--eval_seed={VALIDATION_SEED}", "--eval_episodes=10"])
+    assert ran == [1200, 2400]  # resumable: nothing re-runs

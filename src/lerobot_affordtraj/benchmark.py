@@ -274,15 +274,24 @@ def in_report(record: dict, values: dict) -> bool:
 
 
 def cell_dir_name(task: str, method: str, settings: BenchmarkSettings) -> str:
-    """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source and the
-    pose model's rate when they are not the policy's defaults (so variants of one method never share, and
-    never delete, each other's checkpoints)."""
+    """The folder of a method's cells under `cells/<task>/`: the method, plus the trajectory source, the
+    pose model's rate and the training steps when they are not the protocol's (so variants of one method,
+    and the runs of a steps sweep, never share, and never delete, each other's checkpoints)."""
     source = settings.trajectory_training_source
     name = method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
     rate = pose_lr(task, settings)
     if CONDITIONING_MODES[method].has_pose_model and rate != DEFAULT_POSE_LR:
         name += f"-poselr{rate:g}"
+    steps = resolve(task, settings)["steps"]
+    if steps != CPU_STEPS[task]:
+        name += f"-steps{steps}"
     return name
+
+
+def eval_dir_name(settings: BenchmarkSettings) -> str:
+    """A cell's evaluation folder: `eval` on the final seed range, `eval-<first seed>` on another (a
+    validation run of the same checkpoint keeps the final evaluation's chunks and videos)."""
+    return "eval" if settings.eval_seed == FINAL_EVAL_SEED else f"eval-{settings.eval_seed}"
 
 
 def load_records(path: Path) -> list[dict]:
@@ -663,7 +672,8 @@ def train_cell(
             logger.warning("%s: resuming its training from step %d of %d", cell_dir, saved, steps)
             config = cell_dir / "train" / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
             cmd = [cmd[0], f"--config_path={config}", "--resume=true"]
-            shutil.rmtree(cell_dir / "eval", ignore_errors=True)  # not this training's
+            for evaluation in cell_dir.glob("eval*"):  # not this training's
+                shutil.rmtree(evaluation)
             for ckpt in (cell_dir / "train" / "checkpoints").glob("[0-9]*"):
                 if int(ckpt.name) > saved:  # being written when the run died
                     shutil.rmtree(ckpt)
@@ -763,7 +773,7 @@ def run_cell(task: str, method: str, seed: int, settings: BenchmarkSettings, out
     checkpoint = train_dir / "checkpoints" / "last" / "pretrained_model"
 
     successes, eval_log, chunks_reused, timings["eval_s"] = evaluate_cell(
-        cell_dir / "eval", task, method, checkpoint, values["eval_episodes"], settings
+        cell_dir / eval_dir_name(settings), task, method, checkpoint, values["eval_episodes"], settings
     )
     k, n = sum(successes), len(successes)
     overlap = set(range(settings.eval_seed, settings.eval_seed + n)) & set(
@@ -861,6 +871,157 @@ def run_benchmark(
     return new
 
 
+def run_steps_sweep(
+    tasks: list[str],
+    methods: list[str],
+    seeds: list[int],
+    grid: list[int],
+    settings: BenchmarkSettings,
+    output_dir: Path,
+    results: Path,
+) -> list[dict]:
+    """The cells of `run_benchmark` once per training step count of `grid` (fewest first), evaluated on a
+    validation seed range: what chooses `CPU_STEPS` (`steps_curve`). The final range (from
+    `FINAL_EVAL_SEED`) is refused: it is used for nothing else. A step count equal to the protocol's reuses
+    the protocol cell's training from the same `output_dir` (its evaluation goes to `eval-<seed>/`)."""
+    if len(set(grid)) < 2 or any(s <= 0 for s in grid):
+        raise ValueError(f"--steps_grid needs two or more positive step counts, got {grid}.")
+    for task in tasks:
+        episodes = resolve(task, settings)["eval_episodes"]
+        if settings.eval_seed + episodes > FINAL_EVAL_SEED:
+            raise ValueError(
+                f"--steps_grid chooses the training steps, so it evaluates on validation seeds: seeds "
+                f"{settings.eval_seed}-{settings.eval_seed + episodes - 1} reach the final range (from "
+                f"{FINAL_EVAL_SEED}, used for nothing else); pass --eval_seed={VALIDATION_SEED}."
+            )
+    new = []
+    for steps in sorted(set(grid)):
+        new += run_benchmark(tasks, methods, seeds, replace(settings, steps=steps), output_dir, results)
+    return new
+
+
+def _steps_groups(records: list[dict]) -> dict[tuple, dict[int, dict]]:
+    """Records that differ only in `steps`, by their other key fields, then by steps (two or more)."""
+    groups: dict[tuple, dict[int, dict]] = {}
+    for r in current_cells(records):
+        groups.setdefault(key_without(r, "steps"), {})[r.get("steps")] = r
+    return {k: v for k, v in groups.items() if len(v) > 1}
+
+
+def chosen_steps(records: list[dict]) -> dict[str, int]:
+    """Per task, the step count of a steps sweep (`run_steps_sweep`) with the most validation successes
+    summed over its methods and training seeds (among the counts every one of them ran); ties: the fewest
+    steps, the cheaper protocol."""
+    by_task: dict[str, list[dict[int, dict]]] = {}
+    for key, by_steps in _steps_groups(records).items():
+        by_task.setdefault(dict(key)["task"], []).append(by_steps)
+    chosen = {}
+    for task, runs in by_task.items():
+        common = set.intersection(*(set(r) for r in runs))
+        if common:
+            chosen[task] = max(sorted(common), key=lambda n: sum(r[n]["successes"] for r in runs))
+    return chosen
+
+
+def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
+    """`compare_steps.md` (each swept cell's validation successes, Wilson interval and final training loss
+    per step count; the step count `chosen_steps` picks per task) and `compare_steps.png` (per task: the
+    training loss of each method's longest run, and validation success against steps with Wilson
+    whiskers) in `out_dir`. Refuses records evaluated on the final seed range."""
+    from .plots import loss_curve, pyplot, save_figure
+
+    groups = _steps_groups(records)
+    if not groups:
+        raise ValueError(
+            "no cell was run at more than one step count (run a sweep: affordtraj-benchmark "
+            f"--steps_grid=1200,2400,4800 --eval_seed={VALIDATION_SEED} ...)."
+        )
+    final = sorted(
+        {
+            dict(k)["task"]
+            for k, v in groups.items()
+            for r in v.values()
+            if max(map(int, r["per_seed"])) >= FINAL_EVAL_SEED
+        }
+    )
+    if final:
+        raise ValueError(
+            f"{final}: these step counts were evaluated on the final seed range (from {FINAL_EVAL_SEED}); "
+            "choosing the steps on it would tune on the final numbers: sweep on "
+            f"--eval_seed={VALIDATION_SEED}."
+        )
+    chosen = chosen_steps(records)
+    lines = [
+        "| task | method | training seed | steps | successes | 95 % Wilson | final training loss |",
+        "|---" * 7 + "|",
+    ]
+    tasks = sorted(
+        {dict(k)["task"] for k in groups}, key=lambda t: TASK_ORDER.index(t) if t in TASK_ORDER else 99
+    )
+    for task in tasks:
+        for key, by_steps in groups.items():
+            key = dict(key)
+            if key["task"] != task:
+                continue
+            for steps, r in sorted(by_steps.items()):
+                lo, hi = r["wilson95"]
+                loss = "—" if r.get("final_loss") is None else f"{r['final_loss']:.4f}"
+                mark = " (chosen)" if chosen.get(task) == steps else ""
+                lines.append(
+                    f"| {task} | {METHOD_NAMES.get(key['method'], key['method'])} | {key['train_seed']} | "
+                    f"{steps}{mark} | {r['successes']}/{r['episodes']} | "
+                    f"[{100 * lo:.1f}, {100 * hi:.1f}] % | {loss} |"
+                )
+    seeds = sorted({int(s) for v in groups.values() for r in v.values() for s in r["per_seed"]})
+    lines += [
+        "",
+        f"Validation seeds {seeds[0]}-{seeds[-1]}. Chosen per task: the step count with the most successes "
+        "summed over the methods (ties: the fewest steps): "
+        + ", ".join(f"{t} {chosen[t]} (protocol today: {CPU_STEPS.get(t)})" for t in tasks if t in chosen)
+        + ". Each step count is its own training run (the learning-rate schedule spans its steps).",
+    ]
+    out_dir.mkdir(parents=True, exist_ok=True)
+    md = out_dir / "compare_steps.md"
+    md.write_text("\n".join(lines) + "\n")
+
+    plt = pyplot()
+    fig, axes = plt.subplots(len(tasks), 2, figsize=(10, 3.2 * len(tasks)), squeeze=False)
+    for row, task in zip(axes, tasks, strict=True):
+        runs = [(dict(k), v) for k, v in groups.items() if dict(k)["task"] == task]
+        for j, (key, by_steps) in enumerate(runs):
+            name = f"{METHOD_NAMES.get(key['method'], key['method'])} (seed {key['train_seed']})"
+            longest = by_steps[max(by_steps)]
+            loss_curve(row[0], [tuple(p) for p in longest.get("loss_curve") or []], label=name)
+            xs = np.array(sorted(by_steps), dtype=float)
+            ks = np.array([by_steps[int(x)]["successes"] for x in xs])
+            ns = np.array([by_steps[int(x)]["episodes"] for x in xs])
+            bounds = np.array([wilson_interval(k, n) for k, n in zip(ks, ns, strict=True)])
+            rate = 100 * ks / ns
+            offset = (j - (len(runs) - 1) / 2) * 0.01 * xs.max()
+            row[1].errorbar(
+                xs + offset,
+                rate,
+                yerr=[rate - 100 * bounds[:, 0], 100 * bounds[:, 1] - rate],
+                marker="o",
+                capsize=3,
+                label=name,
+            )
+        if task in CPU_STEPS:
+            row[1].axvline(CPU_STEPS[task], color="grey", ls="--", lw=1, label="protocol steps today")
+        if task in chosen:
+            row[1].axvline(chosen[task], color="black", ls=":", lw=1.2, label=f"chosen: {chosen[task]}")
+        row[0].set_title(f"{task}: training loss", fontsize=10)
+        row[0].legend(fontsize=7)
+        row[1].set_title(f"{task}: validation success, 95 % Wilson", fontsize=10)
+        row[1].set_xlabel("training steps")
+        row[1].set_ylabel("success (%)")
+        row[1].set_ylim(-3, 103)
+        row[1].grid(alpha=0.3)
+        row[1].legend(fontsize=7)
+    png = save_figure(fig, out_dir / "compare_steps.png")
+    return md, png
+
+
 def _fmt_cell(records: list[dict]) -> str:
     if len(records) == 1:
         r = records[0]
@@ -886,6 +1047,12 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
         raise ValueError(
             f"the records mix prediction types {types}: one table is one protocol; report them apart "
             "(affordtraj-benchmark --report --prediction_type=<type>)."
+        )
+    swept = sorted({dict(k)["task"] for k in _steps_groups(records)})
+    if swept:
+        raise ValueError(
+            f"the records hold {swept} cells at several step counts: a steps sweep on validation seeds, not "
+            "a table; render it with --compare=steps (the protocol table from the protocol's results file)."
         )
     tasks = [t for t in TASK_ORDER if any(r["task"] == t for r in records)]
     tasks += sorted({r["task"] for r in records} - set(tasks))
@@ -992,7 +1159,10 @@ def compare_variants(records: list[dict], field: str, out_dir: Path) -> Path:
     if not records:
         raise ValueError("no benchmark records to compare (run some cells first).")
     if field not in KEY_DEFAULTS:
-        raise ValueError(f"--compare={field!r}: choose a varied key field, one of {sorted(KEY_DEFAULTS)}.")
+        raise ValueError(
+            f"--compare={field!r}: choose a varied key field, one of {sorted(KEY_DEFAULTS)}, or steps (a "
+            "steps sweep: `steps_curve`)."
+        )
 
     def reference_of(task: str):  # today's default (the pose model's rate: the task's protocol rate)
         if field == POSE_OPTIONS:

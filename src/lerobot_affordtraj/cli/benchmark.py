@@ -3,6 +3,9 @@
     affordtraj-benchmark --tasks=PushCube-v1,StackCube-v1 --methods=dp3,full          # CPU protocol
     affordtraj-benchmark --tasks=PushCube-v1 --methods=dp3,full --num_demos=2 --steps=20 --eval_episodes=2
     affordtraj-benchmark --report                                                        # table + chart
+    affordtraj-benchmark --tasks=PokeCube-v1 --steps_grid=1200,2400,4800 --eval_seed=150000 \
+        --eval_episodes=20 --results=benchmarks/results/validation.jsonl                # choosing steps
+    affordtraj-benchmark --compare=steps --results=benchmarks/results/validation.jsonl   # its curve
 
 Each cell (task, method, training seed) generates or reuses the task's demos (the paper's counts: 30,
 50 for Peg and Plug; shared by all methods), builds the memory, runs the real `lerobot-train` and
@@ -29,6 +32,8 @@ from ..benchmark import (
     load_records,
     report,
     run_benchmark,
+    run_steps_sweep,
+    steps_curve,
 )
 from .help_text import documented
 
@@ -52,6 +57,11 @@ class BenchmarkConfig(BenchmarkSettings):
         report_dir: Where `--report` writes `benchmark.md` and `benchmark.png` (default the results' folder).
         compare: A key field (e.g. trajectory_training_source): write `compare_<field>.md`, each cell's
             variants side by side with the paired McNemar test against the default, instead of running cells.
+            `steps`: a steps sweep's `compare_steps.md` and `compare_steps.png` (validation success and
+            training loss against steps, and the step count chosen per task).
+        steps_grid: Comma-separated training step counts: run every cell once per count (instead of
+            `--steps`), evaluated on validation seeds (`--eval_seed=150000`; the final range is refused):
+            the sweep that chooses the protocol's steps per task. Give it its own `--results` file.
     """
 
     tasks: str = "PushCube-v1"
@@ -62,6 +72,7 @@ class BenchmarkConfig(BenchmarkSettings):
     report: bool = False
     report_dir: str | None = None
     compare: str | None = None
+    steps_grid: str | None = None
 
 
 def _split(value: str, name: str) -> list[str]:
@@ -74,6 +85,11 @@ def _split(value: str, name: str) -> list[str]:
 def run(cfg: BenchmarkConfig) -> None:
     results = Path(cfg.results) if cfg.results else Path(cfg.output_dir) / "results.jsonl"
     out_dir = Path(cfg.report_dir) if cfg.report_dir else results.parent
+    if cfg.compare == "steps":
+        md, png = steps_curve(load_records(results), out_dir)
+        print(md.read_text())
+        print(f"table: {md.resolve()}\nchart: {png.resolve()}")
+        return
     if cfg.compare:
         path = compare_variants(load_records(results), cfg.compare, out_dir)
         print(path.read_text())
@@ -103,14 +119,20 @@ def run(cfg: BenchmarkConfig) -> None:
     except ValueError as err:
         raise ValueError(f"--train_seeds must be comma-separated integers, got {cfg.train_seeds!r}.") from err
     settings = BenchmarkSettings(**{f.name: getattr(cfg, f.name) for f in fields(BenchmarkSettings)})
-    run_benchmark(
-        _split(cfg.tasks, "tasks"),
-        _split(cfg.methods, "methods"),
-        seeds,
-        settings,
-        Path(cfg.output_dir),
-        results,
-    )
+    cells = (_split(cfg.tasks, "tasks"), _split(cfg.methods, "methods"), seeds)
+    if cfg.steps_grid is not None:
+        if cfg.steps is not None:
+            raise ValueError("give --steps (one count) or --steps_grid (a sweep), not both.")
+        try:
+            grid = [int(s) for s in _split(cfg.steps_grid, "steps_grid")]
+        except ValueError as err:
+            raise ValueError(
+                f"--steps_grid must be comma-separated integers, got {cfg.steps_grid!r}."
+            ) from err
+        run_steps_sweep(*cells, grid, settings, Path(cfg.output_dir), results)
+        print(f"results: {results.resolve()} (render with --compare=steps)")
+        return
+    run_benchmark(*cells, settings, Path(cfg.output_dir), results)
     print(f"results: {results.resolve()} (render with --report)")
 
 
