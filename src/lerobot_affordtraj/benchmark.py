@@ -912,8 +912,13 @@ def chosen_steps(records: list[dict]) -> dict[str, int]:
     """Per task, the step count of a steps sweep (`run_steps_sweep`) with the most validation successes
     summed over its methods and training seeds (among the counts every one of them ran); ties: the fewest
     steps, the cheaper protocol."""
+    return _choose_steps(_steps_groups(records))
+
+
+def _choose_steps(groups: dict[tuple, dict[int, dict]]) -> dict[str, int]:
+    """`chosen_steps` of the groups `_steps_groups` made."""
     by_task: dict[str, list[dict[int, dict]]] = {}
-    for key, by_steps in _steps_groups(records).items():
+    for key, by_steps in groups.items():
         by_task.setdefault(dict(key)["task"], []).append(by_steps)
     chosen = {}
     for task, runs in by_task.items():
@@ -950,7 +955,7 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
             "choosing the steps on it would tune on the final numbers: sweep on "
             f"--eval_seed={VALIDATION_SEED}."
         )
-    chosen = chosen_steps(records)
+    chosen = _choose_steps(groups)
     lines = [
         "| task | method | training seed | steps | successes | 95 % Wilson | final training loss |",
         "|---" * 7 + "|",
