@@ -456,7 +456,8 @@ def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_
 def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(tmp_path, monkeypatch):
     """`--steps_grid` runs each cell once per step count (its own folder), refuses the final seed range;
     `--compare=steps` tables and plots validation success against steps and picks the step count with
-    the most successes over the methods (ties: fewer); `--report` refuses a sweep."""
+    the most successes over the methods (ties: fewer); `--report` refuses a sweep, and of a cell run at several
+    counts on the final seeds shows the protocol's (`CPU_STEPS`), naming the others."""
     from lerobot_affordtraj import benchmark as bench
     from lerobot_affordtraj.benchmark import (
         VALIDATION_SEED,
@@ -482,6 +483,19 @@ def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(t
     assert png.stat().st_size > 10_000
     with pytest.raises(ValueError, match="several step counts.*--compare=steps"):
         report(records, tmp_path)
+    # once the sweep moves a task's protocol count, the table shows the cells at it and names the others
+    final = [
+        swept(m, n, k, seed0=200000) for m, n, k in [("dp3", 2400, 4), ("full", 2400, 5), ("full", 4800, 8)]
+    ]
+    with monkeypatch.context() as moved:
+        moved.setitem(bench.CPU_STEPS, "PokeCube-v1", 4800)
+        text = report(final, tmp_path / "moved")[0].read_text()
+    assert "8/10 = 80" in text and "5/10" not in text and "4/10 = 40" in text
+    assert (
+        "Left out, run at an earlier protocol's training steps" in text and "PokeCube-v1 full at 2400" in text
+    )
+    with pytest.raises(ValueError, match="several step counts"):
+        report([final[2], swept("full", 1200, 2, seed0=200000)], tmp_path)  # neither at the protocol's
     on_final = [swept("dp3", 1200, 2, seed0=200000), swept("dp3", 2400, 5, seed0=200000)]
     with pytest.raises(ValueError, match="final seed range"):
         steps_curve(on_final, tmp_path)

@@ -1039,6 +1039,29 @@ def _fmt_cell(records: list[dict]) -> str:
     return f"{rates.mean():.1f} ± {rates.std(ddof=1):.1f} ({len(records)} seeds)"
 
 
+def protocol_steps_records(records: list[dict]) -> tuple[list[dict], list[dict]]:
+    """Records for one table, and those left out: of a cell run at several training step counts on the final
+    seeds, the one at the protocol's (`CPU_STEPS`) stays and the others (an earlier protocol's count) are
+    left out. A cell run at several counts on validation seeds, or at none of them the protocol's, is a
+    steps sweep (`run_steps_sweep`), not a table: refused."""
+    groups = _steps_groups(records)
+    swept = sorted(
+        {
+            dict(key)["task"]
+            for key, runs in groups.items()
+            if CPU_STEPS.get(dict(key)["task"]) not in runs
+            or any(r["eval_seed"] < FINAL_EVAL_SEED for r in runs.values())
+        }
+    )
+    if swept:
+        raise ValueError(
+            f"the records hold {swept} cells at several step counts: a steps sweep on validation seeds, not "
+            "a table; render it with --compare=steps (the protocol table from the protocol's results file)."
+        )
+    left = [r for key, runs in groups.items() for n, r in runs.items() if n != CPU_STEPS[dict(key)["task"]]]
+    return [r for r in records if not any(r is x for x in left)], left
+
+
 def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[Path, Path]:
     """`benchmark.md` (per task and average, paper beside ours, paired McNemar against `baseline`) and
     `benchmark.png` (grouped bars with Wilson whiskers) in `out_dir`."""
@@ -1053,12 +1076,7 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
             f"the records mix prediction types {types}: one table is one protocol; report them apart "
             "(affordtraj-benchmark --report --prediction_type=<type>)."
         )
-    swept = sorted({dict(k)["task"] for k in _steps_groups(records)})
-    if swept:
-        raise ValueError(
-            f"the records hold {swept} cells at several step counts: a steps sweep on validation seeds, not "
-            "a table; render it with --compare=steps (the protocol table from the protocol's results file)."
-        )
+    records, earlier_steps = protocol_steps_records(records)
     tasks = [t for t in TASK_ORDER if any(r["task"] == t for r in records)]
     tasks += sorted({r["task"] for r in records} - set(tasks))
     methods = [m for m in METHOD_NAMES if any(r["method"] == m for r in records)]
@@ -1096,6 +1114,14 @@ def report(records: list[dict], out_dir: Path, baseline: str = "dp3") -> tuple[P
         legend += (
             f" †: the cell's pose model trained under earlier pose options than today's ({pose_options()}): "
             f"{which}; re-running the cell replaces it here."
+        )
+    if earlier_steps:
+        which = ", ".join(
+            f"{r['task']} {r['method']} at {r['steps']} steps ({r['git_commit'][:7]})" for r in earlier_steps
+        )
+        legend += (
+            f" Left out, run at an earlier protocol's training steps (today's: `CPU_STEPS`, chosen on "
+            f"validation seeds): {which}."
         )
     lines += ["", legend, ""]
     tests = []
