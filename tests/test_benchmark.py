@@ -456,8 +456,8 @@ def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_
 def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(tmp_path, monkeypatch):
     """`--steps_grid` runs each cell once per step count (its own folder), refuses the final seed range;
     `--compare=steps` tables and plots validation success against steps and picks the step count with
-    the most successes over the methods (ties: fewer); `--report` refuses a sweep, and of a cell run at several
-    counts on the final seeds shows the protocol's (`CPU_STEPS`), naming the others."""
+    the most successes over the methods (ties: fewer); `--report` refuses a sweep, and of a cell run at
+    several counts on the final seeds shows the protocol's (`CPU_STEPS`), naming the others."""
     from lerobot_affordtraj import benchmark as bench
     from lerobot_affordtraj.benchmark import (
         VALIDATION_SEED,
@@ -468,6 +468,8 @@ def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(t
         steps_curve,
     )
     from lerobot_affordtraj.cli.benchmark import main
+
+    monkeypatch.setitem(bench.CPU_STEPS, "PokeCube-v1", 2400)  # the test's protocol count, whatever today's
 
     def swept(method, steps, k, n=10, seed0=VALIDATION_SEED):
         r = _record("PokeCube-v1", method, 0, [True] * k + [False] * (n - k))
