@@ -1045,21 +1045,21 @@ def protocol_steps_records(records: list[dict]) -> tuple[list[dict], list[dict]]
     seeds, the one at the protocol's (`CPU_STEPS`) stays and the others (an earlier protocol's count) are
     left out. A cell run at several counts on validation seeds, or at none of them the protocol's, is a
     steps sweep (`run_steps_sweep`), not a table: refused."""
-    groups = _steps_groups(records)
+    groups = [(dict(key)["task"], runs) for key, runs in _steps_groups(records).items()]
     swept = sorted(
         {
-            dict(key)["task"]
-            for key, runs in groups.items()
-            if CPU_STEPS.get(dict(key)["task"]) not in runs
-            or any(r["eval_seed"] < FINAL_EVAL_SEED for r in runs.values())
+            task
+            for task, runs in groups
+            if CPU_STEPS.get(task) not in runs or any(r["eval_seed"] < FINAL_EVAL_SEED for r in runs.values())
         }
     )
     if swept:
         raise ValueError(
-            f"the records hold {swept} cells at several step counts: a steps sweep on validation seeds, not "
-            "a table; render it with --compare=steps (the protocol table from the protocol's results file)."
+            f"the records hold {swept} cells at several step counts (on validation seeds, or none at the "
+            "protocol's `CPU_STEPS`): a steps sweep, not a table; render it with --compare=steps (the "
+            "protocol table from the protocol's results file)."
         )
-    left = [r for key, runs in groups.items() for n, r in runs.items() if n != CPU_STEPS[dict(key)["task"]]]
+    left = [r for task, runs in groups for n, r in runs.items() if n != CPU_STEPS[task]]
     return [r for r in records if not any(r is x for x in left)], left
 
 
