@@ -455,9 +455,10 @@ def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_
 
 def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(tmp_path, monkeypatch):
     """`--steps_grid` runs each cell once per step count (its own folder), refuses the final seed range;
-    `--compare=steps` tables and plots validation success against steps and picks the step count with
-    the most successes over the methods (ties: fewer); `--report` refuses a sweep, and of a cell run at
-    several counts on the final seeds shows the protocol's (`CPU_STEPS`), naming the others."""
+    `--compare=steps` tables and plots validation success against steps (methods in `METHOD_NAMES` order)
+    and picks the step count with the most successes over the methods (ties: fewer); `--report` refuses a
+    sweep, and of a cell run at several counts on the final seeds shows the protocol's (`CPU_STEPS`),
+    naming the others."""
     from lerobot_affordtraj import benchmark as bench
     from lerobot_affordtraj.benchmark import (
         VALIDATION_SEED,
@@ -479,9 +480,10 @@ def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(t
     records = [swept("dp3", 1200, 2), swept("full", 1200, 3), swept("dp3", 2400, 5), swept("full", 2400, 4)]
     records += [swept("dp3", 4800, 6), swept("full", 4800, 3)]  # 9 successes, as at 2400: the fewer steps
     assert chosen_steps(records) == {"PokeCube-v1": 2400}
-    md, png = steps_curve(records, tmp_path)
+    md, png = steps_curve(records[::-1], tmp_path)
     text = md.read_text()
     assert "| PokeCube-v1 | DP3 | 0 | 2400 (chosen) | 5/10 |" in text and "PokeCube-v1 2400" in text
+    assert text.index("| DP3 |") < text.index("| AffordTrajDP |")  # METHOD_NAMES order, whatever came first
     assert png.stat().st_size > 10_000
     with pytest.raises(ValueError, match="several step counts.*--compare=steps"):
         report(records, tmp_path)

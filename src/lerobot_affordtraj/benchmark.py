@@ -964,11 +964,16 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
     tasks = sorted(
         {dict(k)["task"] for k in groups}, key=lambda t: TASK_ORDER.index(t) if t in TASK_ORDER else 99
     )
+    order = list(METHOD_NAMES)
+
+    def task_runs(task: str) -> list[tuple[dict, dict[int, dict]]]:
+        """The task's swept cells in `METHOD_NAMES` order, then by training seed."""
+        runs = [(dict(k), v) for k, v in groups.items() if dict(k)["task"] == task]
+        rank = {m: i for i, m in enumerate(order)}
+        return sorted(runs, key=lambda kv: (rank.get(kv[0]["method"], len(order)), kv[0]["train_seed"]))
+
     for task in tasks:
-        for key, by_steps in groups.items():
-            key = dict(key)
-            if key["task"] != task:
-                continue
+        for key, by_steps in task_runs(task):
             for steps, r in sorted(by_steps.items()):
                 lo, hi = r["wilson95"]
                 loss = "—" if r.get("final_loss") is None else f"{r['final_loss']:.4f}"
@@ -993,11 +998,13 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
     plt = pyplot()
     fig, axes = plt.subplots(len(tasks), 2, figsize=(10, 3.2 * len(tasks)), squeeze=False)
     for row, task in zip(axes, tasks, strict=True):
-        runs = [(dict(k), v) for k, v in groups.items() if dict(k)["task"] == task]
+        runs = task_runs(task)
         for j, (key, by_steps) in enumerate(runs):
             name = f"{METHOD_NAMES.get(key['method'], key['method'])} (seed {key['train_seed']})"
+            # one colour per method on every task's row
+            color = f"C{order.index(key['method']) if key['method'] in order else len(order)}"
             longest = by_steps[max(by_steps)]
-            loss_curve(row[0], [tuple(p) for p in longest.get("loss_curve") or []], label=name)
+            loss_curve(row[0], [tuple(p) for p in longest.get("loss_curve") or []], label=name, color=color)
             xs = np.array(sorted(by_steps), dtype=float)
             ks = np.array([by_steps[int(x)]["successes"] for x in xs])
             ns = np.array([by_steps[int(x)]["episodes"] for x in xs])
@@ -1010,6 +1017,7 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
                 yerr=[rate - 100 * bounds[:, 0], 100 * bounds[:, 1] - rate],
                 marker="o",
                 capsize=3,
+                color=color,
                 label=name,
             )
         if task in CPU_STEPS:

@@ -31,11 +31,14 @@ def save_figure(fig, path: Path, dpi: int = 120) -> Path:
     return path
 
 
-def loss_curve(ax, losses: Sequence[tuple[int, float]], label: str = "training loss") -> None:
-    """Training loss against step on a log axis (`losses`: (step, loss) pairs as logged)."""
+def loss_curve(
+    ax, losses: Sequence[tuple[int, float]], label: str = "training loss", color: str | None = None
+) -> None:
+    """Training loss against step on a log axis (`losses`: (step, loss) pairs as logged; `color`: a
+    matplotlib colour, the axis's next one when None)."""
     if losses:
         steps, values = zip(*losses, strict=True)
-        ax.plot(steps, values, lw=1.4, label=label)
+        ax.plot(steps, values, lw=1.4, label=label, color=color)
         ax.set_yscale("log")
     else:
         ax.text(0.5, 0.5, "no loss logged", ha="center", va="center", transform=ax.transAxes)
