@@ -456,9 +456,9 @@ def test_a_cell_run_under_earlier_pose_options_is_run_again_and_replaced_in_the_
 def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(tmp_path, monkeypatch):
     """`--steps_grid` runs each cell once per step count (its own folder), refuses the final seed range;
     `--compare=steps` tables and plots validation success against steps (methods in `METHOD_NAMES` order)
-    and picks the step count with the most successes over the methods (ties: fewer); `--report` refuses a
-    sweep, and of a cell run at several counts on the final seeds shows the protocol's (`CPU_STEPS`),
-    naming the others."""
+    and picks the step count with the most successes over the methods (ties: the protocol's, else fewer);
+    `--report` refuses a sweep, and of a cell run at several counts on the final seeds shows the
+    protocol's (`CPU_STEPS`), naming the others."""
     from lerobot_affordtraj import benchmark as bench
     from lerobot_affordtraj.benchmark import (
         VALIDATION_SEED,
@@ -478,8 +478,13 @@ def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(t
         return {**r, "steps": steps, "eval_seed": seed0, "loss_curve": [[50, 1.0], [steps, 0.1]]}
 
     records = [swept("dp3", 1200, 2), swept("full", 1200, 3), swept("dp3", 2400, 5), swept("full", 2400, 4)]
-    records += [swept("dp3", 4800, 6), swept("full", 4800, 3)]  # 9 successes, as at 2400: the fewer steps
+    records += [swept("dp3", 4800, 6), swept("full", 4800, 3)]  # 9 successes, as at 2400: the protocol's
     assert chosen_steps(records) == {"PokeCube-v1": 2400}
+    with monkeypatch.context() as moved:  # tied counts without the protocol's: the fewer steps
+        moved.setitem(bench.CPU_STEPS, "PokeCube-v1", 1200)
+        assert chosen_steps(records) == {"PokeCube-v1": 2400}
+    zeros = [swept(m, n, 0) for m in ("dp3", "full") for n in (1200, 2400, 4800)]
+    assert chosen_steps(zeros) == {"PokeCube-v1": 2400}  # nothing solved at any count: no evidence to move
     md, png = steps_curve(records[::-1], tmp_path)
     text = md.read_text()
     assert "| PokeCube-v1 | DP3 | 0 | 2400 (chosen) | 5/10 |" in text and "PokeCube-v1 2400" in text

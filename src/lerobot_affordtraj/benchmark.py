@@ -911,8 +911,9 @@ def _steps_groups(records: list[dict]) -> dict[tuple, dict[int, dict]]:
 
 def chosen_steps(records: list[dict]) -> dict[str, int]:
     """Per task, the step count of a steps sweep (`run_steps_sweep`) with the most validation successes
-    summed over its methods and training seeds (among the counts every one of them ran); ties: the fewest
-    steps, the cheaper protocol."""
+    summed over its methods and training seeds (among the counts every one of them ran); ties: the protocol's
+    count (`CPU_STEPS`) when it is one of them (a tie is no evidence to move; a sweep where every count
+    scores 0 keeps it), else the fewest steps, the cheaper protocol."""
     return _choose_steps(_steps_groups(records))
 
 
@@ -925,7 +926,9 @@ def _choose_steps(groups: dict[tuple, dict[int, dict]]) -> dict[str, int]:
     for task, runs in by_task.items():
         common = set.intersection(*(set(r) for r in runs))
         if common:
-            chosen[task] = max(sorted(common), key=lambda n: sum(r[n]["successes"] for r in runs))
+            total = {n: sum(r[n]["successes"] for r in runs) for n in common}
+            best = [n for n in sorted(common) if total[n] == max(total.values())]
+            chosen[task] = CPU_STEPS[task] if CPU_STEPS.get(task) in best else best[0]
     return chosen
 
 
@@ -987,7 +990,7 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
     lines += [
         "",
         f"Validation seeds {seeds[0]}-{seeds[-1]}. Chosen per task: the step count with the most successes "
-        "summed over the methods (ties: the fewest steps): "
+        "summed over the methods (ties: the protocol's count if tied, else the fewest steps): "
         + ", ".join(f"{t} {chosen[t]} (protocol today: {CPU_STEPS.get(t)})" for t in tasks if t in chosen)
         + ". Each step count is its own training run (the learning-rate schedule spans its steps).",
     ]
