@@ -967,13 +967,12 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
     tasks = sorted(
         {dict(k)["task"] for k in groups}, key=lambda t: TASK_ORDER.index(t) if t in TASK_ORDER else 99
     )
-    order = list(METHOD_NAMES)
+    rank = {m: i for i, m in enumerate(METHOD_NAMES)}  # table order, and each method's colour `C<rank>`
 
     def task_runs(task: str) -> list[tuple[dict, dict[int, dict]]]:
         """The task's swept cells in `METHOD_NAMES` order, then by training seed."""
         runs = [(dict(k), v) for k, v in groups.items() if dict(k)["task"] == task]
-        rank = {m: i for i, m in enumerate(order)}
-        return sorted(runs, key=lambda kv: (rank.get(kv[0]["method"], len(order)), kv[0]["train_seed"]))
+        return sorted(runs, key=lambda kv: (rank.get(kv[0]["method"], len(rank)), kv[0]["train_seed"]))
 
     for task in tasks:
         for key, by_steps in task_runs(task):
@@ -1004,8 +1003,7 @@ def steps_curve(records: list[dict], out_dir: Path) -> tuple[Path, Path]:
         runs = task_runs(task)
         for j, (key, by_steps) in enumerate(runs):
             name = f"{METHOD_NAMES.get(key['method'], key['method'])} (seed {key['train_seed']})"
-            # one colour per method on every task's row
-            color = f"C{order.index(key['method']) if key['method'] in order else len(order)}"
+            color = f"C{rank.get(key['method'], len(rank))}"  # one per method on every task's row
             longest = by_steps[max(by_steps)]
             loss_curve(row[0], [tuple(p) for p in longest.get("loss_curve") or []], label=name, color=color)
             xs = np.array(sorted(by_steps), dtype=float)
