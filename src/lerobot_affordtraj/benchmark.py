@@ -927,7 +927,8 @@ def _choose_steps(groups: dict[tuple, dict[int, dict]]) -> dict[str, int]:
         common = set.intersection(*(set(r) for r in runs))
         if common:
             total = {n: sum(r[n]["successes"] for r in runs) for n in common}
-            best = [n for n in sorted(common) if total[n] == max(total.values())]
+            top = max(total.values())
+            best = [n for n in sorted(common) if total[n] == top]
             chosen[task] = CPU_STEPS[task] if CPU_STEPS.get(task) in best else best[0]
     return chosen
 
