@@ -62,3 +62,35 @@ def test_planned_plugcharger_demo_needs_no_conversion(tmp_path):
     assert ds.meta.features[ACTION]["names"] == [*(f"joint_{i}" for i in range(1, 8)), "gripper"]
     actions = np.stack([ds[i][ACTION].numpy() for i in range(len(ds))])
     assert np.abs(actions[:, :7]).max() > 1.0  # absolute joint targets (rad), not normalised deltas
+
+
+def test_planner_overlay_is_installed_once_when_two_demo_generations_start_together(tmp_path, monkeypatch):
+    """Two benchmark cells generating demos side by side on a fresh machine: the second waits for the first's
+    install (a lock) instead of running pip into the same directory and breaking the first's numpy."""
+    import subprocess
+    import threading
+    import time
+
+    from lerobot_affordtraj.sim.maniskill.solutions import planned
+
+    installs = []
+
+    def fake_pip(cmd, **kwargs):
+        installs.append(cmd)
+        (tmp_path / "overlay").mkdir()  # what pip --target does; a second install would fail here
+        time.sleep(0.3)  # long enough for the other thread to reach the lock
+        return subprocess.CompletedProcess(cmd, 0, "", "")
+
+    monkeypatch.setattr(planned.subprocess, "run", fake_pip)
+    target = tmp_path / "overlay"
+    results = []
+    threads = [
+        threading.Thread(target=lambda: results.append(planned.planner_overlay(target))) for _ in range(2)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=10)
+    assert results == [target, target]
+    assert len(installs) == 1, installs
+    assert planned.planner_overlay(target) == target and len(installs) == 1  # the marker is read, no pip

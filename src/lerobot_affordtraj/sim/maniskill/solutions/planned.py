@@ -22,6 +22,7 @@ Three stages, each one's losses reported by seed (`PlannedDemos`):
    the same observation function as evaluation. Runs that do not succeed there are reported as failed.
 """
 
+import fcntl
 import json
 import logging
 import os
@@ -55,26 +56,45 @@ def default_overlay_dir() -> Path:
 
 
 def planner_overlay(path: Path | None = None) -> Path:
-    """The numpy-1 overlay directory for the planner subprocess, installed with pip on first use."""
+    """The numpy-1 overlay directory for the planner subprocess, installed with pip on first use.
+
+    The install holds an exclusive lock (`<path>.lock`), so processes that generate demos side by side wait
+    for one install instead of overwriting each other's files half-way.
+    """
     path = Path(path or default_overlay_dir())
     marker = path / ".affordtraj-overlay"
     wanted = "\n".join(PLANNER_OVERLAY_PACKAGES)
     if marker.exists() and marker.read_text() == wanted:
         return path
-    logger.info(
-        "installing the motion planner's numpy-1 overlay (%s) into %s",
-        ", ".join(PLANNER_OVERLAY_PACKAGES),
-        path,
-    )
-    cmd = [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--upgrade", "--target", str(path)]
-    proc = subprocess.run([*cmd, *PLANNER_OVERLAY_PACKAGES], capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise RuntimeError(
-            f"could not install the planner overlay {PLANNER_OVERLAY_PACKAGES} into {path} "
-            f"(needed because mplib 0.1.1 crashes with numpy 2):\n{proc.stderr[-3000:]}\n"
-            "Install them yourself with: " + " ".join([*cmd, *PLANNER_OVERLAY_PACKAGES])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.parent / f"{path.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        if marker.exists() and marker.read_text() == wanted:  # another process installed it meanwhile
+            return path
+        logger.info(
+            "installing the motion planner's numpy-1 overlay (%s) into %s",
+            ", ".join(PLANNER_OVERLAY_PACKAGES),
+            path,
         )
-    marker.write_text(wanted)
+        cmd = [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--no-deps",
+            "--upgrade",
+            "--target",
+            str(path),
+        ]
+        proc = subprocess.run([*cmd, *PLANNER_OVERLAY_PACKAGES], capture_output=True, text=True, check=False)
+        if proc.returncode != 0:
+            raise RuntimeError(
+                f"could not install the planner overlay {PLANNER_OVERLAY_PACKAGES} into {path} "
+                f"(needed because mplib 0.1.1 crashes with numpy 2):\n{proc.stderr[-3000:]}\n"
+                "Install them yourself with: " + " ".join([*cmd, *PLANNER_OVERLAY_PACKAGES])
+            )
+        marker.write_text(wanted)
     return path
 
 
