@@ -277,6 +277,35 @@ def test_a_demo_set_of_another_size_is_refused_not_cut_or_used_whole(tmp_path):
             ensure_demos("PushCube-v1", tmp_path / "demos", wanted)
 
 
+def test_two_cells_of_one_task_started_together_generate_its_demos_once(tmp_path):
+    """Two benchmark runs side by side on a fresh output dir (two lanes of `benchmarks/cpu_protocol.sh`): the
+    second waits for the first's demos instead of removing its half-written directory as an interrupted
+    generation (or writing into it), and both get the same, whole demo set (real ManiSkill3 PushCube)."""
+    import subprocess
+    import sys
+
+    pytest.importorskip("mani_skill")
+    code = (
+        "import sys; from pathlib import Path; from lerobot_affordtraj.benchmark import ensure_demos; "
+        "print(ensure_demos('PushCube-v1', Path(sys.argv[1]), 1)[2]['demo_seeds'])"
+    )
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", code, str(tmp_path / "demos")],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for _ in range(2)
+    ]
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [err[-2000:] for _, err in outs]
+    assert [out.strip().splitlines()[-1] for out, _ in outs] == ["[0]", "[0]"]
+    errs = [err for _, err in outs]
+    assert not any("interrupted demo generation" in e for e in errs), errs
+    assert sum("waiting for another process: PushCube-v1 demos" in e for e in errs) == 1, errs
+
+
 def test_trajectory_source_variants_are_cells_of_their_own_compared_paired(tmp_path):
     """`--trajectory_training_source` is a key field with its own cell folder, refused for methods without a
     pose model; `--compare` sets a cell's variants side by side, McNemar-paired against ground truth."""

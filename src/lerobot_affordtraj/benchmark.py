@@ -34,6 +34,7 @@ from .configuration_affordtraj import (
     AffordTrajConfig,
 )
 from .fast_dataset import ENV_VAR
+from .file_lock import exclusive_lock
 from .progress import ANCHOR_FALLBACK_EVENT, EMPTY_CLOUD_EVENT, LOG_INTERVAL_S
 from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
 from .stats import mcnemar_exact, wilson_interval
@@ -440,7 +441,9 @@ def task_name(task: str) -> str:
 
 def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0) -> tuple[Path, Path, dict]:
     """The task's demo dataset and memory file, generated once (a partial directory from an interrupted
-    generation, i.e. one without `meta/affordtraj_demos.json`, is removed and regenerated).
+    generation, i.e. one without `meta/affordtraj_demos.json`, is removed and regenerated). Under a lock
+    (`<demos_root>/<task>.lock`): a second cell of the same task started beside it waits for these demos
+    instead of taking the half-written directory for an interrupted one.
 
     Returns (dataset root, memory file, the dataset's `affordtraj_demos.json`); the quickstart uses it too.
     """
@@ -449,51 +452,52 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
     data = demos_root / task_name(task)
     memory_path = demos_root / f"{task_name(task)}_memory.safetensors"
     meta_path = data / "meta" / "affordtraj_demos.json"
-    if meta_path.exists():
-        meta = json.loads(meta_path.read_text())
-        if len(meta["demo_seeds"]) != num_demos:  # more would train on all of them, silently
-            raise ValueError(
-                f"{data} holds {len(meta['demo_seeds'])} demos, this run needs {num_demos}: use another "
-                "--output_dir (a demo set is never extended, cut or mixed)."
+    with exclusive_lock(demos_root / f"{task_name(task)}.lock", f"{task} demos being generated in {data}"):
+        if meta_path.exists():
+            meta = json.loads(meta_path.read_text())
+            if len(meta["demo_seeds"]) != num_demos:  # more would train on all of them, silently
+                raise ValueError(
+                    f"{data} holds {len(meta['demo_seeds'])} demos, this run needs {num_demos}: use another "
+                    "--output_dir (a demo set is never extended, cut or mixed)."
+                )
+        else:
+            for path in (data, Path(f"{data}_memory"), Path(f"{data}_planner")):
+                if path.exists():
+                    logger.warning("removing %s (an interrupted demo generation)", path)
+                    shutil.rmtree(path)
+            demos_root.mkdir(parents=True, exist_ok=True)
+            report = generate_demos(task, data, num_demos, demo_seed)
+            print(
+                f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, "
+                f"failed seeds {report.failed_seeds})",
+                flush=True,
             )
-    else:
-        for path in (data, Path(f"{data}_memory"), Path(f"{data}_planner")):
-            if path.exists():
-                logger.warning("removing %s (an interrupted demo generation)", path)
-                shutil.rmtree(path)
-        demos_root.mkdir(parents=True, exist_ok=True)
-        report = generate_demos(task, data, num_demos, demo_seed)
-        print(
-            f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, failed seeds "
-            f"{report.failed_seeds})",
-            flush=True,
-        )
-        meta = json.loads(meta_path.read_text())
-    if memory_path.exists():
-        from .affordance.memory import load_memory
+            meta = json.loads(meta_path.read_text())
+        if memory_path.exists():
+            from .affordance.memory import load_memory
 
-        if int(load_memory(memory_path).motion_length.min()) < 2:  # built before memories held motions
-            logger.warning("rebuilding %s: it holds no demo motions (AffordDP replays them)", memory_path)
-            memory_path.unlink()
-    if not memory_path.exists():
-        from lerobot.datasets.lerobot_dataset import LeRobotDataset
+            if int(load_memory(memory_path).motion_length.min()) < 2:  # built before memories held motions
+                logger.warning("rebuilding %s: it holds no demo motions (AffordDP replays them)", memory_path)
+                memory_path.unlink()
+        if not memory_path.exists():
+            from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
-        from .affordance.image_encoders import make_image_encoder
-        from .affordance.memory import save_memory
-        from .cli.build_memory import build_memory_from_dataset
+            from .affordance.image_encoders import make_image_encoder
+            from .affordance.memory import save_memory
+            from .cli.build_memory import build_memory_from_dataset
 
-        memory_data = LeRobotDataset(f"local/{task_name(task)}_memory", root=f"{data}_memory")
-        demos = LeRobotDataset(f"local/{task_name(task)}", root=data)
-        memory = build_memory_from_dataset(
-            memory_data,
-            meta["camera"],
-            [meta["source_segmentation_id"]],
-            make_image_encoder("color_shape"),
-            motion_dataset=demos,
-        )
-        tmp = memory_path.with_suffix(".tmp")
-        save_memory(memory, tmp)
-        tmp.rename(memory_path)
+            memory_data = LeRobotDataset(f"local/{task_name(task)}_memory", root=f"{data}_memory")
+            demos = LeRobotDataset(f"local/{task_name(task)}", root=data)
+            memory = build_memory_from_dataset(
+                memory_data,
+                meta["camera"],
+                [meta["source_segmentation_id"]],
+                make_image_encoder("color_shape"),
+                motion_dataset=demos,
+            )
+            tmp = memory_path.with_suffix(".tmp")
+            save_memory(memory, tmp)
+            tmp.rename(memory_path)
     return data, memory_path, meta
 
 

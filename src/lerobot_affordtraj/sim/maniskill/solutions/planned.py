@@ -22,7 +22,6 @@ Three stages, each one's losses reported by seed (`PlannedDemos`):
    the same observation function as evaluation. Runs that do not succeed there are reported as failed.
 """
 
-import fcntl
 import json
 import logging
 import os
@@ -33,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ....file_lock import exclusive_lock
 from ..tasks import PLANNED_TASKS
 
 logger = logging.getLogger(__name__)
@@ -66,9 +66,9 @@ def planner_overlay(path: Path | None = None) -> Path:
     wanted = "\n".join(PLANNER_OVERLAY_PACKAGES)
     if marker.exists() and marker.read_text() == wanted:
         return path
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.parent / f"{path.name}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+    with exclusive_lock(
+        path.parent / f"{path.name}.lock", f"the planner overlay being installed into {path}"
+    ):
         if marker.exists() and marker.read_text() == wanted:  # another process installed it meanwhile
             return path
         logger.info(
