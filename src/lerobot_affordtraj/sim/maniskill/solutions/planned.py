@@ -64,12 +64,12 @@ def planner_overlay(path: Path | None = None) -> Path:
     path = Path(path or default_overlay_dir())
     marker = path / ".affordtraj-overlay"
     wanted = "\n".join(PLANNER_OVERLAY_PACKAGES)
-    if marker.exists() and marker.read_text() == wanted:
-        return path
     with exclusive_lock(
         path.parent / f"{path.name}.lock", f"the planner overlay being installed into {path}"
     ):
-        if marker.exists() and marker.read_text() == wanted:  # another process installed it meanwhile
+        if (
+            marker.exists() and marker.read_text() == wanted
+        ):  # installed earlier, or by the lock's last holder
             return path
         logger.info(
             "installing the motion planner's numpy-1 overlay (%s) into %s",
