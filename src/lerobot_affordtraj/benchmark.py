@@ -466,7 +466,6 @@ def ensure_demos(task: str, demos_root: Path, num_demos: int, demo_seed: int = 0
                 if path.exists():
                     logger.warning("removing %s (an interrupted demo generation)", path)
                     shutil.rmtree(path)
-            demos_root.mkdir(parents=True, exist_ok=True)
             report = generate_demos(task, data, num_demos, demo_seed)
             print(
                 f"{task} demos: {report.succeeded}/{report.requested} ({report.attempted} attempts, "
