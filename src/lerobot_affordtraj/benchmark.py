@@ -83,10 +83,10 @@ TASK_ORDER = ALL_TASKS  # the paper's table order (each task file's `table_order
 CPU_EVAL_EPISODES = {"PegInsertionSide-v1": 30, "PlugCharger-v1": 30}
 DEFAULT_EVAL_EPISODES = 50
 #: CPU protocol training steps per task at batch 32, chosen by a steps sweep on the validation seeds
-#: (`VALIDATION_SEED`, `chosen_steps`; docs/benchmark.md) of 1200 / 2400 / 4800: PickCube 4800, PokeCube
-#: 4800, PushCube, StackCube, PegInsertionSide and PlugCharger 2400 (Peg and Plug: 0 of 20 at every count,
-#: so the tie keeps the protocol's 2400).
-CPU_STEPS = {**{task: 2400 for task in TASK_ORDER}, "PickCube-v1": 4800, "PokeCube-v1": 4800}
+#: (`VALIDATION_SEED`, `chosen_steps`; docs/benchmark.md) of 1200 / 2400 / 4800 (PokeCube also 9600, since
+#: it first chose the grid's edge): PokeCube 9600, PickCube 4800, PushCube, StackCube, PegInsertionSide and
+#: PlugCharger 2400 (Peg and Plug: 0 of 20 at every count, so the tie keeps the protocol's 2400).
+CPU_STEPS = {**{task: 2400 for task in TASK_ORDER}, "PickCube-v1": 4800, "PokeCube-v1": 9600}
 #: Seed ranges. Final numbers: from `FINAL_EVAL_SEED`, never used for anything else (not for choosing steps,
 #: not for tuning). Validation (choosing steps): from `VALIDATION_SEED`. Demos use 0, 1, ...
 FINAL_EVAL_SEED = 200_000
