@@ -67,9 +67,8 @@ def planner_overlay(path: Path | None = None) -> Path:
     with exclusive_lock(
         path.parent / f"{path.name}.lock", f"the planner overlay being installed into {path}"
     ):
-        if (
-            marker.exists() and marker.read_text() == wanted
-        ):  # installed earlier, or by the lock's last holder
+        # Installed earlier, or by the lock's last holder.
+        if marker.exists() and marker.read_text() == wanted:
             return path
         logger.info(
             "installing the motion planner's numpy-1 overlay (%s) into %s",
