@@ -571,3 +571,55 @@ def test_a_steps_sweep_runs_on_validation_seeds_and_chooses_the_steps_per_task(t
     assert ran == [1200, 2400] and [r["steps"] for r in load_records(results)] == [1200, 2400]
     main([*common, "--steps_grid=2400,1200", f"--eval_seed={VALIDATION_SEED}", "--eval_episodes=10"])
     assert ran == [1200, 2400]  # resumable: nothing re-runs
+
+
+def test_the_gripper_frame_is_a_key_field_with_its_own_cells_and_flags(tmp_path, capsys):
+    """`--pointcloud_frame=gripper`: its own cell folder and key; records written before the field are
+    world-frame cells (still done); training gets the frame and the state's `tcp_x` index."""
+    from lerobot_affordtraj.benchmark import (
+        BenchmarkSettings,
+        cell_dir_name,
+        cell_key,
+        record_value,
+        run_benchmark,
+        train_command,
+    )
+
+    world = BenchmarkSettings(steps=20, eval_episodes=2)
+    gripper = replace(world, pointcloud_frame="gripper")
+    old = {k: v for k, v in cell_key("PushCube-v1", "dp3", 0, world).items() if k != "pointcloud_frame"}
+    assert record_value(old, "pointcloud_frame") == "world"
+    results = tmp_path / "results.jsonl"
+    results.write_text(json.dumps(old) + "\n")
+    assert run_benchmark(["PushCube-v1"], ["dp3"], [0], world, tmp_path, results) == []
+    assert "done earlier" in capsys.readouterr().out
+    assert cell_key("PickCube-v1", "dp3", 0, gripper)["pointcloud_frame"] == "gripper"
+    assert cell_dir_name("PickCube-v1", "dp3", gripper).startswith("dp3-gripper")
+    assert cell_dir_name("PickCube-v1", "dp3", replace(world, steps=None)) == "dp3"
+    cmd = train_command(
+        "PickCube-v1",
+        "dp3",
+        0,
+        20,
+        gripper,
+        tmp_path,
+        tmp_path / "m",
+        {"camera": "c", "source_segmentation_id": 1},
+        tmp_path / "t",
+    )
+    assert "--policy.pointcloud_frame=gripper" in cmd and "--policy.gripper_state_index=9" in cmd
+    assert "--policy.gripper_state_index=9" not in train_command(
+        "PickCube-v1",
+        "dp3",
+        0,
+        20,
+        world,
+        tmp_path,
+        tmp_path / "m",
+        {"camera": "c", "source_segmentation_id": 1},
+        tmp_path / "t",
+    )
+    with pytest.raises(ValueError, match="--pointcloud_frame='camera'"):
+        run_benchmark(
+            ["PushCube-v1"], ["dp3"], [0], replace(world, pointcloud_frame="camera"), tmp_path, results
+        )

@@ -29,6 +29,7 @@ from .configuration_affordtraj import (
     CONDITIONING_MODES,
     LEGACY_FIELD_VALUES,
     METHOD_NAMES,
+    POINTCLOUD_FRAMES,
     PREDICTION_TYPES,
     TRAJECTORY_SOURCES,
     AffordTrajConfig,
@@ -36,7 +37,7 @@ from .configuration_affordtraj import (
 from .fast_dataset import ENV_VAR
 from .file_lock import exclusive_lock
 from .progress import ANCHOR_FALLBACK_EVENT, EMPTY_CLOUD_EVENT, LOG_INTERVAL_S
-from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS
+from .sim.maniskill.tasks import ALL_TASKS, PAPER_DEMO_COUNTS, TASKS, TCP_POSE_NAMES
 from .stats import mcnemar_exact, wilson_interval
 
 logger = logging.getLogger(__name__)
@@ -152,6 +153,9 @@ class BenchmarkSettings:
             key (records written before the option: None, the pose model trained at the shared 1e-4, read
             from the record's policy config where it has one). A rate other than the policy's default puts
             the cell in `cells/<task>/<method>-poselr<value>`.
+        pointcloud_frame: `--policy.pointcloud_frame`: "world" (DP3's) or "gripper" (the action model's point
+            inputs relative to the TCP, read from the state's `tcp_x`). Part of the cell key (records
+            written before the option: "world"); "gripper" puts the cell in `cells/<task>/<method>-gripper`.
     """
 
     num_demos: int | None = None
@@ -168,6 +172,7 @@ class BenchmarkSettings:
     prediction_type: str = "sample"
     trajectory_training_source: str = "ground_truth"
     pose_optimizer_lr: float | None = None
+    pointcloud_frame: str = "world"
 
 
 def pose_lr(task: str, settings: BenchmarkSettings) -> float:
@@ -211,6 +216,7 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
         "anchor_mode": settings.anchor_mode,
         "prediction_type": settings.prediction_type,
         "trajectory_training_source": settings.trajectory_training_source,
+        "pointcloud_frame": settings.pointcloud_frame,
         POSE_LR: pose_lr(task, settings) if CONDITIONING_MODES[method].has_pose_model else None,
         POSE_OPTIONS: pose_options() if CONDITIONING_MODES[method].has_pose_model else None,
     }
@@ -220,12 +226,13 @@ def cell_key(task: str, method: str, seed: int, settings: BenchmarkSettings) -> 
 KEY_DEFAULTS = {
     "prediction_type": "epsilon",
     "trajectory_training_source": "ground_truth",
+    "pointcloud_frame": "world",
     POSE_LR: None,
     POSE_OPTIONS: None,
 }
 #: Key fields `--report` shows one value of per table (the others are other protocols, or variants that
 #: `--compare` sets side by side); the pose model's rate only for the methods with a pose model.
-REPORT_FILTERS = ("prediction_type", "trajectory_training_source", POSE_LR)
+REPORT_FILTERS = ("prediction_type", "trajectory_training_source", "pointcloud_frame", POSE_LR)
 
 
 def record_value(record: dict, name: str):
@@ -282,6 +289,8 @@ def cell_dir_name(task: str, method: str, settings: BenchmarkSettings) -> str:
     and the runs of a steps sweep, never share, and never delete, each other's checkpoints)."""
     source = settings.trajectory_training_source
     name = method if source == KEY_DEFAULTS["trajectory_training_source"] else f"{method}-{source}"
+    if settings.pointcloud_frame != KEY_DEFAULTS["pointcloud_frame"]:
+        name += f"-{settings.pointcloud_frame}"
     rate = pose_lr(task, settings)
     if CONDITIONING_MODES[method].has_pose_model and rate != DEFAULT_POSE_LR:
         name += f"-poselr{rate:g}"
@@ -535,9 +544,18 @@ def train_command(
         f"--policy.prediction_type={settings.prediction_type}",
         f"--policy.trajectory_training_source={settings.trajectory_training_source}",
         f"--policy.pose_optimizer_lr={pose_lr(task, settings)}",
+        f"--policy.pointcloud_frame={settings.pointcloud_frame}",
+        *gripper_flags(task, settings),
         "--policy.push_to_hub=false",
         "--wandb.enable=false",
     ]
+
+
+def gripper_flags(task: str, settings: BenchmarkSettings) -> list[str]:
+    """`--policy.gripper_state_index` (the state's `tcp_x`) for the gripper frame, else nothing."""
+    if settings.pointcloud_frame != "gripper":
+        return []
+    return [f"--policy.gripper_state_index={TASKS[task].state_names.index(TCP_POSE_NAMES[0])}"]
 
 
 def eval_command(
@@ -575,6 +593,7 @@ def saved_training_step(
     prediction_type: str = "epsilon",
     trajectory_training_source: str = "ground_truth",
     pose_optimizer_lr: float | None = None,
+    pointcloud_frame: str = "world",
 ) -> int:
     """The step of a cell's latest training checkpoint (`steps` when its training finished); 0 when there is
     none or its `train_config.json` has other steps, seed, batch size, prediction type, trajectory source or
@@ -593,10 +612,12 @@ def saved_training_step(
     policy = cfg.get("policy") or {}
     saved_type = policy.get("prediction_type", KEY_DEFAULTS["prediction_type"])
     source = policy.get("trajectory_training_source", KEY_DEFAULTS["trajectory_training_source"])
+    frame = policy.get("pointcloud_frame", LEGACY_FIELD_VALUES["pointcloud_frame"])
     if (
         saved != (steps, seed, batch_size)
         or saved_type != prediction_type
         or source != trajectory_training_source
+        or frame != pointcloud_frame
         or _other_pose_model(policy, pose_optimizer_lr)
     ):
         return 0
@@ -661,6 +682,7 @@ def train_cell(
         settings.prediction_type,
         settings.trajectory_training_source,
         settings.pose_optimizer_lr,
+        settings.pointcloud_frame,
     )
     log_path = cell_dir / "train.log"
     if saved == steps:
@@ -838,6 +860,7 @@ def run_benchmark(
         ("prediction_type", settings.prediction_type, PREDICTION_TYPES),
         ("anchor_mode", settings.anchor_mode, ANCHOR_MODES),
         ("trajectory_training_source", settings.trajectory_training_source, TRAJECTORY_SOURCES),
+        ("pointcloud_frame", settings.pointcloud_frame, POINTCLOUD_FRAMES),
     ):
         if value not in known:
             raise ValueError(f"--{name}={value!r}: choose from {list(known)}.")

@@ -7,8 +7,10 @@ from lerobot.configs.types import PolicyFeature
 from lerobot.optim import AdamConfig, DiffuserSchedulerConfig
 
 from .constants import (
+    DERIVED_KEYS,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_GRIPPER_POINT,
     OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
@@ -31,6 +33,8 @@ PRESETS: dict[str, dict] = {
 
 
 TRAJECTORY_SOURCES = ("ground_truth", "noised", "predicted")
+#: Where the action model's point inputs are expressed (`pointcloud_frame`).
+POINTCLOUD_FRAMES = ("world", "gripper")
 POSE_DENOISERS = ("mlp", "unet")
 POSE_ROTATION_REFERENCES = ("auto", "hold", "velocity")
 
@@ -103,6 +107,8 @@ LEGACY_FIELD_VALUES: dict[str, object] = {
     "pose_optimizer_lr": None,
     "pose_exact_history_scale": False,
     "pose_rotation_reference": "velocity",
+    "pointcloud_frame": "world",
+    "gripper_state_index": None,
 }
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
@@ -166,6 +172,17 @@ class AffordTrajConfig(PreTrainedConfig):
         num_points: Number of points N per cloud. None: taken from the dataset feature; if set, the
             dataset must match it.
         affordance_horizon: H, the number of future steps in the trajectory features (paper: 4).
+        pointcloud_frame: Where the action model sees the cloud and its point inputs (contact point, object
+            centre, affordance trajectory): "world" (the point-cloud frame, DP3's) or "gripper" (the same
+            axes and scale, the origin moved to the gripper's current position, read from the state at
+            `gripper_state_index`). With delta end-effector actions "gripper" makes the action a function
+            of where the object is relative to the gripper, which holds across placements; in the world
+            frame 30 demos cover the placements too sparsely and the model memorises them
+            (docs/benchmark.md, "Learning the grasp"). The pose model is unchanged (it works in the target
+            object's frame).
+        gripper_state_index: Index of the gripper's (TCP's) x in `observation.state`, followed by y and z
+            (metres, point-cloud frame); ManiSkill's state: 9 (after the 9 joint positions). Needed by
+            `pointcloud_frame="gripper"`.
         pointcloud_use_rgb: Feed [x y z r g b] to the point encoder instead of xyz only (DP3 default:
             xyz only).
         pointcloud_encoder_dims: Widths of the per-point MLP (each Linear + LayerNorm + ReLU).
@@ -309,6 +326,8 @@ class AffordTrajConfig(PreTrainedConfig):
     # Observation encoders.
     num_points: int | None = None
     affordance_horizon: int = 4
+    pointcloud_frame: str = "world"
+    gripper_state_index: int | None = None
     pointcloud_use_rgb: bool = False
     pointcloud_encoder_dims: tuple[int, ...] = (64, 128, 256)
     pointcloud_feature_dim: int = 64
@@ -422,6 +441,18 @@ class AffordTrajConfig(PreTrainedConfig):
         if not 1 <= self.num_inference_steps <= self.num_train_timesteps:
             raise ValueError(
                 f"`num_inference_steps` ({self.num_inference_steps}) must be in [1, num_train_timesteps]."
+            )
+        if self.pointcloud_frame not in POINTCLOUD_FRAMES:
+            raise ValueError(
+                f"`pointcloud_frame` must be one of {POINTCLOUD_FRAMES}, got {self.pointcloud_frame!r}."
+            )
+        if self.pointcloud_frame == "gripper" and (
+            self.gripper_state_index is None or self.gripper_state_index < 0
+        ):
+            raise ValueError(
+                "--policy.pointcloud_frame=gripper needs --policy.gripper_state_index: the index of the "
+                "gripper's x in observation.state (ManiSkill: 9), got "
+                f"{self.gripper_state_index}."
             )
         self.anchor  # noqa: B018  (`AnchorSettings` validates the anchor_* fields)
         if self.trajectory_training_source not in TRAJECTORY_SOURCES:
@@ -557,6 +588,8 @@ class AffordTrajConfig(PreTrainedConfig):
             required[OBS_TARGET_POSE] = (POSE_DIM,)
             if training:
                 required[OBS_OBJECT_POSE_TRAJECTORY] = (self.affordance_horizon, POSE_DIM)
+        if self.pointcloud_frame == "gripper":  # made by the preprocessor from the state
+            required[OBS_GRIPPER_POINT] = (3,)
         return required
 
     def get_optimizer_preset(self) -> AdamConfig:
@@ -583,7 +616,19 @@ class AffordTrajConfig(PreTrainedConfig):
                     f"`policy.num_points` is {self.num_points}. Remove --policy.num_points to take the "
                     "dataset's value, or regenerate the dataset with that many points."
                 )
+        state = features.get(OBS_STATE)
+        if (
+            self.pointcloud_frame == "gripper"
+            and state is not None
+            and state.shape[0] < self.gripper_state_index + 3
+        ):
+            raise ValueError(
+                f"--policy.gripper_state_index={self.gripper_state_index}: '{OBS_STATE}' has only "
+                f"{state.shape[0]} entries; give the index of the gripper's x (x y z must follow)."
+            )
         for key, expected in self.required_inputs(training=True).items():
+            if key in DERIVED_KEYS:
+                continue
             ft = features.get(key)
             if ft is None:
                 raise ValueError(

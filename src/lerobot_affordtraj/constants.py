@@ -10,7 +10,7 @@ Frames and conventions
 * Point clouds are ``(N, 6)`` float32 rows ``[x, y, z, r, g, b]`` with rgb in [0, 1].
 """
 
-from lerobot.utils.constants import ACTION, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_STATE
 
 POLICY_TYPE = "affordtraj"
 
@@ -27,6 +27,10 @@ OBS_OBJECT_CENTER = "observation.object_center"
 OBS_AFFORDANCE_TRAJECTORY = "observation.affordance_trajectory"
 #: (H, 7) ground-truth future object poses T_{t+k}, k = 1..H, point-cloud frame (training only).
 OBS_OBJECT_POSE_TRAJECTORY = "observation.object_pose_trajectory"
+#: (3,) the gripper's (TCP's) position, point-cloud frame: read from `observation.state` by the preprocessor
+#: (`affordtraj_gripper_point`, `--policy.gripper_state_index`) for `--policy.pointcloud_frame=gripper`;
+#: never a dataset feature.
+OBS_GRIPPER_POINT = "observation.gripper_point"
 #: (7,) current pose of the manipulated (source) object, point-cloud frame.
 OBS_OBJECT_POSE = "observation.object_pose"
 #: (7,) pose of the manipulated object at the episode's first frame, point-cloud frame: where AffordDP's
@@ -36,6 +40,11 @@ OBS_INITIAL_OBJECT_POSE = "observation.initial_object_pose"
 #: (7,) pose of the target-object frame, point-cloud frame (eq:src_in_tgt). Single-object tasks: the
 #: object's pose at the episode's first frame; two-object tasks: the target object's current pose.
 OBS_TARGET_POSE = "observation.target_pose"
+
+#: (14,) privileged simulator state for reference learners (LeRobot's key): the source object's pose then the
+#: target frame's (`OBS_OBJECT_POSE`, `OBS_TARGET_POSE`). No affordtraj method reads it.
+OBS_ENV_STATE = OBS_ENV_STATE  # noqa: PLW0127
+ENV_STATE_DIM = 2 * 7
 
 #: (1,) control steps since the episode started (0 at reset). Envs that hand it over let the
 #: preprocessor see episode starts (`lerobot-eval` never resets processors).
@@ -54,7 +63,9 @@ POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 POINT_DIM = 6
 
 #: Keys whose last dimension is an xyz point in the point-cloud frame.
-POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY)
+POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY, OBS_GRIPPER_POINT)
+#: Inputs the preprocessor derives from other inputs (never read from a dataset).
+DERIVED_KEYS = (OBS_GRIPPER_POINT,)
 #: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
 POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_INITIAL_OBJECT_POSE)
 

@@ -5,6 +5,7 @@ from .constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
     OBS_CONTACT_POINT,
+    OBS_ENV_STATE,
     OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_CENTER,
     OBS_OBJECT_POSE,
@@ -19,12 +20,21 @@ from .constants import (
 XYZ = ["x", "y", "z"]
 
 
+#: Names of `observation.environment_state`'s entries: the object's pose, then the target frame's.
+ENV_STATE_NAMES = [f"object_{n}" for n in POSE_NAMES] + [f"target_{n}" for n in POSE_NAMES]
+
+
 def affordtraj_features(
-    num_points: int, state_names: list[str], action_names: list[str], horizon: int
+    num_points: int,
+    state_names: list[str],
+    action_names: list[str],
+    horizon: int,
+    privileged_state: bool = False,
 ) -> dict:
     """Point cloud (N, 6), state, object / target pose, object centre, contact point, the H future poses and
-    contact points, action."""
-    return {
+    contact points, action; with `privileged_state` also `observation.environment_state` (14,) for a
+    reference learner."""
+    features = {
         OBS_POINTCLOUD: {"dtype": "float32", "shape": (num_points, 6), "names": None},
         OBS_STATE: {"dtype": "float32", "shape": (len(state_names),), "names": list(state_names)},
         OBS_OBJECT_POSE: {"dtype": "float32", "shape": (7,), "names": POSE_NAMES},
@@ -36,6 +46,13 @@ def affordtraj_features(
         OBS_AFFORDANCE_TRAJECTORY: {"dtype": "float32", "shape": (horizon, 3), "names": None},
         ACTION: {"dtype": "float32", "shape": (len(action_names),), "names": list(action_names)},
     }
+    if privileged_state:
+        features[OBS_ENV_STATE] = {
+            "dtype": "float32",
+            "shape": (len(ENV_STATE_NAMES),),
+            "names": ENV_STATE_NAMES,
+        }
+    return features
 
 
 def memory_features(camera: str, height: int, width: int) -> dict:

@@ -17,6 +17,7 @@ from .configuration_affordtraj import LEGACY_FIELD_VALUES, AffordTrajConfig
 from .constants import (
     ACTION,
     OBS_AFFORDANCE_TRAJECTORY,
+    OBS_GRIPPER_POINT,
     OBS_INITIAL_OBJECT_POSE,
     OBS_OBJECT_POSE,
     OBS_OBJECT_POSE_TRAJECTORY,
@@ -339,18 +340,36 @@ class AffordTrajModel(nn.Module):
         b = points.shape[0]
         if not self.config.pointcloud_use_rgb:
             points = points[..., :3]
+        # (B, 3) the origin of the action model's point inputs: the gripper now, or the point-cloud frame's.
+        origin = self.point_origin(batch)
+        if origin is not None:
+            points = torch.cat([points[..., :3] - origin[:, None, None], points[..., 3:]], dim=-1)
         features = [
             self.pointcloud_encoder(points.flatten(0, 1)),
             self.state_encoder(batch[OBS_STATE].flatten(0, 1)),
         ]
         if self.static_affordance_encoder is not None:
-            features.append(self.static_affordance_encoder(self.static_point(batch).flatten(0, 1)))
+            static = self.static_point(batch)
+            if origin is not None:
+                static = static - origin[:, None]
+            features.append(self.static_affordance_encoder(static.flatten(0, 1)))
         # (B*T, D) rows are ordered (b, t): one row per batch element holds its T steps in order.
         cond = torch.cat(features, dim=-1).reshape(b, -1)
         if self.trajectory_encoder is not None:
             trajectory = self.trajectory(batch) if trajectory is None else trajectory
+            if origin is not None and self.config.conditioning_spec.trajectory != "pose":
+                trajectory = trajectory - origin[:, None]  # points (tau, replay); SPOT's poses stay
             cond = torch.cat([cond, self.trajectory_encoder(trajectory)], dim=-1)
         return cond
+
+    def point_origin(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """(B, 3) the gripper's current position (normalized) with `pointcloud_frame="gripper"`, else None.
+
+        One origin per sample, the current step's, for every observation step and the trajectory: the
+        cloud's motion between the steps stays visible."""
+        if self.config.pointcloud_frame != "gripper":
+            return None
+        return batch[OBS_GRIPPER_POINT][:, -1]
 
     def static_point(self, batch: dict[str, Tensor]) -> Tensor:
         """(B, T, 3) the static affordance point: as observed, or (`static_held`, AffordDP) held where it

@@ -1,7 +1,9 @@
 """Pre/post-processors of the `affordtraj` policy.
 
 Preprocessor: rename -> to_batch -> `affordtraj_anchor` (contact point + target frame at inference,
-from the affordance memory; pass-through when the data carries them) -> device -> LeRobot normalizer
+from the affordance memory; pass-through when the data carries them) -> device -> (with
+`pointcloud_frame="gripper"`: `affordtraj_gripper_point`, the gripper's position from the raw state) ->
+LeRobot normalizer
 (state; action in training) -> `affordtraj_geometry_normalizer` (point cloud, contact points,
 trajectories, poses).
 Postprocessor: LeRobot unnormalizer (action) -> device (cpu).
@@ -12,6 +14,7 @@ The steps themselves live in `processors/` (one module each).
 from typing import Any
 
 import torch
+from lerobot.configs.types import FeatureType, PolicyFeature
 from lerobot.processor import (
     PolicyAction,
     PolicyProcessorPipeline,
@@ -19,9 +22,10 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
 from .configuration_affordtraj import AffordTrajConfig
-from .constants import OBS_CONTACT_POINT, OBS_STATE
+from .constants import OBS_CONTACT_POINT, OBS_GRIPPER_POINT, OBS_STATE
 from .processors.anchor_step import AffordTrajAnchorStep
 from .processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
+from .processors.gripper_point import AffordTrajGripperPointStep
 
 
 def make_anchor_step(config: AffordTrajConfig) -> AffordTrajAnchorStep:
@@ -65,7 +69,12 @@ def make_affordtraj_pre_post_processors(
     steps = make_default_policy_processor_steps(config, dataset_stats)
     # LeRobot's normalizer: state only among the observations (the action is always normalized).
     steps.normalize.normalize_observation_keys = {OBS_STATE}
-    geometry = AffordTrajGeometryNormalizerStep.from_stats(config.input_features or {}, dataset_stats)
+    features = dict(config.input_features or {})
+    gripper = []
+    if config.pointcloud_frame == "gripper":  # the gripper's position, from the raw state, as a point
+        gripper = [AffordTrajGripperPointStep(state_index=config.gripper_state_index)]
+        features[OBS_GRIPPER_POINT] = PolicyFeature(type=FeatureType.STATE, shape=(3,))
+    geometry = AffordTrajGeometryNormalizerStep.from_stats(features, dataset_stats)
     perception = []
     if config.rgbd_perception_path:
         from .processors.rgbd_perception_step import AffordTrajRgbdPerceptionStep, load_perception_settings
@@ -80,6 +89,7 @@ def make_affordtraj_pre_post_processors(
             *perception,
             make_anchor_step(config),
             steps.to_device,
+            *gripper,
             steps.normalize,
             geometry,
         ],

@@ -149,3 +149,38 @@ def test_lerobot_dataset_viz_opens_our_datasets(pushcube, tmp_path, suffix):
         assert b"/state" in payload and b"/action" in payload
     else:
         assert b"observation.images.base_camera_depth:DepthImage" in payload  # depth shown as depth
+
+
+def test_privileged_state_is_the_same_in_the_demos_and_the_env(tmp_path):
+    """`--privileged_state`: the demos' `observation.environment_state` is the object's pose then the
+    target's, the env emits the same at the same seed, and `--env.privileged_state` declares it for
+    `lerobot-eval`."""
+    from lerobot.datasets.lerobot_dataset import LeRobotDataset
+    from lerobot.envs.utils import env_to_policy_features, preprocess_observation
+
+    from lerobot_affordtraj.constants import OBS_ENV_STATE
+    from lerobot_affordtraj.sim.maniskill.config import ManiSkillEnvConfig
+    from lerobot_affordtraj.sim.maniskill.demos import generate_demos
+    from lerobot_affordtraj.sim.maniskill.env import ManiSkillEnv
+
+    root = tmp_path / "pick"
+    generate_demos("PickCube-v1", root, num_demos=1, seed=0, privileged_state=True)
+    item = LeRobotDataset("local/pickcube", root=root)[0]
+    expected = torch.cat([item[OBS_OBJECT_POSE], item[OBS_TARGET_POSE]])
+    torch.testing.assert_close(item[OBS_ENV_STATE], expected)
+    env = ManiSkillEnv("PickCube-v1", privileged_state=True)
+    try:
+        frame, _ = env.reset(seed=0)
+        assert env.observation_space["environment_state"].shape == (14,)
+    finally:
+        env.close()
+    np.testing.assert_allclose(frame["environment_state"], item[OBS_ENV_STATE].numpy(), atol=1e-6)
+    assert preprocess_observation({"environment_state": frame["environment_state"][None]})[
+        OBS_ENV_STATE
+    ].shape == (
+        1,
+        14,
+    )
+    features = env_to_policy_features(ManiSkillEnvConfig(task="PickCube-v1", privileged_state=True))
+    assert features[OBS_ENV_STATE].shape == (14,)
+    assert OBS_ENV_STATE not in env_to_policy_features(ManiSkillEnvConfig(task="PickCube-v1"))

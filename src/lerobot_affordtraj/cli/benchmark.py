@@ -43,7 +43,7 @@ from .help_text import documented
 class BenchmarkConfig(BenchmarkSettings):
     """The cell settings (`benchmark.BenchmarkSettings`: num_demos, steps, eval_episodes, eval_seed, preset,
     batch_size, num_workers, eval_batch_size, anchor_mode, checkpoint_every, eval_chunk, prediction_type,
-    trajectory_training_source, pose_optimizer_lr) and which cells, where, and the report.
+    trajectory_training_source, pose_optimizer_lr, pointcloud_frame) and which cells, where, and the report.
 
     Args:
         tasks: Comma-separated ManiSkill tasks (PickCube-v1, StackCube-v1, PegInsertionSide-v1,

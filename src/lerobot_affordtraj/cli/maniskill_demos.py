@@ -31,6 +31,9 @@ class DemosConfig:
         each) and only seeds >= seed are recorded: held-out demos are a later split of the same pool.
     num_points: Points per cloud.
     horizon: H of the future-pose / affordance-trajectory labels.
+    privileged_state: Also write `observation.environment_state` (14,): the object's and the target frame's
+        poses from the simulator, the input of a privileged reference learner (LeRobot's `diffusion`,
+        evaluated with `--env.privileged_state=true`; docs/benchmark.md, "Reference learner").
     """
 
     task: str = "PushCube-v1"
@@ -39,6 +42,7 @@ class DemosConfig:
     seed: int = 0
     num_points: int = 512
     horizon: int = 4
+    privileged_state: bool = False
 
 
 @draccus.wrap()
@@ -50,7 +54,15 @@ def main(cfg: DemosConfig) -> None:
     reports = []
     for task in tasks:
         root = Path(cfg.root) / task.split("-")[0].lower() if cfg.task == "all" else Path(cfg.root)
-        report = generate_demos(task, root, cfg.num_demos, cfg.seed, cfg.num_points, cfg.horizon)
+        report = generate_demos(
+            task,
+            root,
+            cfg.num_demos,
+            cfg.seed,
+            cfg.num_points,
+            cfg.horizon,
+            privileged_state=cfg.privileged_state,
+        )
         if report.planner:
             print(
                 f"{task}: motion planner {report.planner['planner']} seeds succeeded, conversion to the "

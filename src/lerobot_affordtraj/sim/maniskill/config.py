@@ -16,11 +16,12 @@ from functools import partial
 import gymnasium as gym
 from lerobot.configs import FeatureType, PolicyFeature
 from lerobot.envs.configs import EnvConfig
-from lerobot.utils.constants import ACTION, OBS_IMAGES, OBS_STATE
+from lerobot.utils.constants import ACTION, OBS_ENV_STATE, OBS_IMAGES, OBS_STATE
 
 from ...constants import OBS_OBJECT_CENTER, OBS_OBJECT_POSE, OBS_POINTCLOUD, OBS_TARGET_POSE
 from .tasks import (
     ACTION_DIMS,
+    FRAME_ENV_STATE,
     FRAME_OBJECT_CENTER,
     FRAME_OBJECT_POSE,
     FRAME_PIXELS,
@@ -58,6 +59,10 @@ class ManiSkillEnvConfig(EnvConfig):
         perception: Also emit the render camera's `pixels` (-> `observation.images.<camera>`), depth,
             segmentation, intrinsics and camera-to-world pose (more data per step; off by default).
         control_mode: ManiSkill controller override (None: the spec's pd_ee_delta_pos / pd_ee_delta_pose).
+        privileged_state: Also emit `observation.environment_state` (14,): the object's and the target
+            frame's poses from the simulator, for a reference learner such as LeRobot's `diffusion`
+            trained on demos made with `affordtraj-maniskill-demos --privileged_state=true`
+            (docs/benchmark.md, "Reference learner"). No affordtraj method reads it.
         features, features_map: Filled from the task spec (env key -> policy key).
     """
 
@@ -68,6 +73,7 @@ class ManiSkillEnvConfig(EnvConfig):
     camera_size: int = 256
     perception: bool = False
     control_mode: str | None = None
+    privileged_state: bool = False
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
@@ -94,6 +100,10 @@ class ManiSkillEnvConfig(EnvConfig):
         }
         features[ACTION] = PolicyFeature(type=FeatureType.ACTION, shape=(spec.action_dim(self.control_mode),))
         features_map = dict(FEATURES_MAP)
+        if self.privileged_state:
+            shape = frame_shapes(spec, self.num_points, True)[FRAME_ENV_STATE]
+            features[FRAME_ENV_STATE] = PolicyFeature(type=FeatureType.ENV, shape=shape)
+            features_map[FRAME_ENV_STATE] = OBS_ENV_STATE
         if self.perception:
             cam = spec.render_camera
             features[f"{FRAME_PIXELS}/{cam}"] = PolicyFeature(
@@ -113,6 +123,7 @@ class ManiSkillEnvConfig(EnvConfig):
             "perception": self.perception,
             "control_mode": self.control_mode,
             "max_episode_steps": self.episode_length,
+            "privileged_state": self.privileged_state,
         }
 
     def create_envs(

@@ -43,13 +43,11 @@ from pathlib import Path
 import numpy as np
 
 from ...affordance.labels import from_object_frame, label_frames, memory_frame, object_fixed_contacts
-from ...constants import (
-    OBS_CONTACT_POINT,
-    OBS_OBJECT_POSE,
-)
+from ...constants import OBS_CONTACT_POINT, OBS_ENV_STATE, OBS_OBJECT_POSE, OBS_TARGET_POSE
 from ...dataset_features import affordtraj_features, memory_features
 from ...geometry.camera import depth_to_millimetres
 from ...progress import progress, quiet_dataset_writes
+from .observation import privileged_environment_state
 from .tasks import get_task_spec
 
 logger = logging.getLogger(__name__)
@@ -172,15 +170,16 @@ def record_episode(env, solution, seed: int, max_steps: int) -> dict | None:
     return None
 
 
-def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
-    """Dataset frames of one successful demo: observations + contact label + future poses/contacts."""
+def label_episode(task: str, episode: dict, horizon: int, privileged_state: bool = False) -> list[dict]:
+    """Dataset frames of one successful demo: observations + contact label + future poses/contacts (and the
+    privileged `observation.environment_state` with `privileged_state`)."""
     frames, actions = episode["frames"], episode["actions"]
     poses = np.stack([f["object_pose"] for f in frames]).astype(np.float64)
     k = contact_step(task, actions, poses)
     if k < 0:
         raise NoContactError(f"{task}: the demo has no contact event ({get_task_spec(task).contact_event}).")
     contacts = object_fixed_contacts(poses, episode["tools"][k], k, surface=episode.get("surface"))
-    return label_frames(
+    labelled = label_frames(
         [f["pointcloud"] for f in frames],
         [f["agent_pos"] for f in frames],
         poses,
@@ -190,6 +189,10 @@ def label_episode(task: str, episode: dict, horizon: int) -> list[dict]:
         horizon,
         target_poses=[f["target_pose"] for f in frames],
     )
+    if privileged_state:
+        for row in labelled:
+            row[OBS_ENV_STATE] = privileged_environment_state(row[OBS_OBJECT_POSE], row[OBS_TARGET_POSE])
+    return labelled
 
 
 def demo_candidates(
@@ -240,6 +243,7 @@ def generate_demos(
     horizon: int = 4,
     max_attempts: int | None = None,
     repo_id: str | None = None,
+    privileged_state: bool = False,
 ) -> DemoReport:
     """Write `<root>` (the demo dataset) and `<root>_memory` for `task`; return the report.
 
@@ -247,7 +251,8 @@ def generate_demos(
     default 2 x num_demos). Planned tasks: ManiSkill plans seeds 0, 1, ... until enough plans with seed >=
     `seed` succeed to expect `num_demos` after conversion and replay (the spec's `planner_yield`; at most
     `max_attempts` of them); those are recorded in turn and earlier seeds are not. Failed seeds are
-    reported, never silently replaced.
+    reported, never silently replaced. `privileged_state` adds `observation.environment_state` (the object's
+    and the target frame's poses) for a reference learner such as LeRobot's `diffusion`.
     """
     from lerobot.datasets.lerobot_dataset import LeRobotDataset
 
@@ -271,7 +276,11 @@ def generate_demos(
         repo_id=repo_id,
         fps=20,
         features=affordtraj_features(
-            num_points, list(spec.state_names), spec.action_names(env.control_mode), horizon
+            num_points,
+            list(spec.state_names),
+            spec.action_names(env.control_mode),
+            horizon,
+            privileged_state=privileged_state,
         ),
         root=root,
         robot_type=f"maniskill_{spec.robot_uids}",
@@ -296,7 +305,7 @@ def generate_demos(
             frames = None
             if episode is not None:
                 try:
-                    frames = label_episode(task, episode, horizon)
+                    frames = label_episode(task, episode, horizon, privileged_state)
                 except NoContactError as err:
                     report.no_contact_seeds.append(s)
                     logger.warning("%s (seed %d); the demo is not in the dataset", err, s)

@@ -95,12 +95,16 @@ def make_maniskill_env(
 
 
 def frame_space(
-    spec: ManiSkillTaskSpec, num_points: int, perception_camera: str | None, camera_size: int
+    spec: ManiSkillTaskSpec,
+    num_points: int,
+    perception_camera: str | None,
+    camera_size: int,
+    privileged_state: bool = False,
 ) -> gym.spaces.Dict:
     """The `gym.spaces.Dict` of the frames `maniskill_frame` returns with these settings."""
     spaces: dict[str, gym.Space] = {
         key: gym.spaces.Box(-np.inf, np.inf, shape, np.float32)
-        for key, shape in frame_shapes(spec, num_points).items()
+        for key, shape in frame_shapes(spec, num_points, privileged_state).items()
     }
     if perception_camera is not None:
         cam = perception_camera
@@ -127,6 +131,8 @@ class ManiSkillEnv(gym.Env):
         control_mode: ManiSkill controller (None: the spec's).
         max_episode_steps: Step cap (None: the spec's); the episode truncates there.
         maniskill_kwargs: Extra keyword arguments for ManiSkill's `gym.make` (e.g. `render_backend`).
+        privileged_state: Also emit `environment_state` (14,): the object's and the target frame's poses
+            from the simulator (`observation.privileged_environment_state`), for reference learners.
         empty_cloud: What a step does when no point survives the cloud's filters (`EmptyCloudError`):
             "previous" (evaluation: reuse the last cloud, warn, count it in `info["empty_cloud_frames"]`, so
             an evaluation never dies on one frame) or "error" (demo recording: the demo fails).
@@ -154,10 +160,12 @@ class ManiSkillEnv(gym.Env):
         render_mode: str | None = "rgb_array",
         maniskill_kwargs: dict | None = None,
         empty_cloud: str = "previous",
+        privileged_state: bool = False,
     ):
         if empty_cloud not in ("previous", "error"):
             raise ValueError(f"ManiSkillEnv: empty_cloud={empty_cloud!r}; use 'previous' or 'error'.")
         self.empty_cloud = empty_cloud
+        self.privileged_state = bool(privileged_state)
         self.task_spec = get_task_spec(task)
         spec = self.task_spec
         if num_points < 1:
@@ -188,7 +196,9 @@ class ManiSkillEnv(gym.Env):
             if cam not in cameras:
                 self._env.close()
                 raise ValueError(f"ManiSkillEnv({task}): camera {cam!r} does not exist; cameras: {cameras}.")
-        self.observation_space = frame_space(spec, num_points, self.perception_camera, self.camera_size)
+        self.observation_space = frame_space(
+            spec, num_points, self.perception_camera, self.camera_size, self.privileged_state
+        )
         ms_space = self._env.unwrapped.single_action_space
         if ms_space.shape != (action_dim,):
             self._env.close()
@@ -216,6 +226,7 @@ class ManiSkillEnv(gym.Env):
             "first_object_pose": self._first_object_pose,
             "episode_step": self._elapsed,
             "perception_camera": self.perception_camera,
+            "privileged_state": self.privileged_state,
         }
         try:
             frame = maniskill_frame(self._raw_obs, self._env, self.task_spec, **kwargs)

@@ -15,8 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from ...constants import ENV_STATE_DIM
 from ...geometry.pointcloud import EmptyCloudError, prepare_point_cloud
 from .tasks import (
+    FRAME_ENV_STATE,
     FRAME_EPISODE_STEP,
     FRAME_OBJECT_CENTER,
     FRAME_OBJECT_POSE,
@@ -167,6 +169,17 @@ def agent_state(raw_obs: dict, spec: ManiSkillTaskSpec) -> np.ndarray:
     return state
 
 
+def privileged_environment_state(object_pose: np.ndarray, target_pose: np.ndarray) -> np.ndarray:
+    """(14,) float32 privileged state of a reference learner: the source object's pose, then the target
+    frame's (the goal site or the target object; a single-object task's first object pose). The demos'
+    `observation.environment_state` and the env's `environment_state` are both made here."""
+    return (
+        np.concatenate([np.asarray(object_pose), np.asarray(target_pose)])
+        .astype(np.float32)
+        .reshape(ENV_STATE_DIM)
+    )
+
+
 def maniskill_frame(
     raw_obs: dict,
     env,
@@ -177,6 +190,7 @@ def maniskill_frame(
     episode_step: int | None = None,
     perception_camera: str | None = None,
     cloud: np.ndarray | None = None,
+    privileged_state: bool = False,
 ) -> dict[str, Any]:
     """Processed frame of one ManiSkill3 observation (obs_mode="pointcloud", one CPU env).
 
@@ -190,6 +204,8 @@ def maniskill_frame(
         episode_step: Elapsed control steps; None reads `env.unwrapped.elapsed_steps`.
         perception_camera: Also return this camera's RGB-D images (see `camera_images`).
         cloud: Use this (N, 6) cloud instead of making one (an env reusing its last cloud).
+        privileged_state: Also return `environment_state` (14,) (`privileged_environment_state`), for
+            reference learners such as LeRobot's `diffusion`; the affordtraj methods never read it.
     Returns:
         `pointcloud` (N, 6) [x y z r g b] (world metres, rgb in [0, 1]); `agent_pos` (S,)
         (`spec.state_names`); `object_pose` (7,), `target_pose` (7,) [x y z qw qx qy qz], qw >= 0;
@@ -255,6 +271,8 @@ def maniskill_frame(
         FRAME_OBJECT_CENTER: object_pose[:3].copy(),
         FRAME_EPISODE_STEP: np.array([episode_step], dtype=np.float32),
     }
+    if privileged_state:
+        frame[FRAME_ENV_STATE] = privileged_environment_state(object_pose, target_pose)
     if perception_camera is not None:
         images = camera_images(raw_obs, env, perception_camera)
         frame[FRAME_PIXELS] = {perception_camera: images.pop("rgb")}

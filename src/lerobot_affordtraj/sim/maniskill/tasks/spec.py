@@ -8,6 +8,8 @@ them. Why each task is set up the way it is (robots, cameras, control modes, ste
 
 from dataclasses import dataclass, field
 
+from ....constants import ENV_STATE_DIM
+
 #: Gripper links kept in the point cloud (those the robot has; `panda_wristcam` has no finger pads).
 GRIPPER_LINK_NAMES = (
     "panda_hand",
@@ -163,11 +165,15 @@ FRAME_TARGET_POSE = "target_pose"
 FRAME_OBJECT_CENTER = "object_center"
 FRAME_EPISODE_STEP = "episode_step"
 FRAME_PIXELS = "pixels"  # {camera: (H, W, 3) uint8}, mapped to `observation.images.<camera>`
+#: (14,) object pose then target pose: privileged state, only with `privileged_state` (reference learners).
+FRAME_ENV_STATE = "environment_state"  # LeRobot maps it to `observation.environment_state`
 
 
-def frame_shapes(spec: ManiSkillTaskSpec, num_points: int) -> dict[str, tuple[int, ...]]:
+def frame_shapes(
+    spec: ManiSkillTaskSpec, num_points: int, privileged_state: bool = False
+) -> dict[str, tuple[int, ...]]:
     """Shapes of the float32 arrays of a processed frame (perception keys excluded)."""
-    return {
+    shapes = {
         FRAME_POINTCLOUD: (num_points, 6),
         FRAME_STATE: (spec.state_dim,),
         FRAME_OBJECT_POSE: (7,),
@@ -175,6 +181,9 @@ def frame_shapes(spec: ManiSkillTaskSpec, num_points: int) -> dict[str, tuple[in
         FRAME_OBJECT_CENTER: (3,),
         FRAME_EPISODE_STEP: (1,),
     }
+    if privileged_state:
+        shapes[FRAME_ENV_STATE] = (ENV_STATE_DIM,)
+    return shapes
 
 
 def perception_shapes(camera: str, camera_size: int) -> dict[str, tuple[int, ...]]:
