@@ -5,11 +5,11 @@ LeRobot's in-tree `diffusion` policy at the same U-Net size. Prints numbers; ass
 
 Feature sizes mimic the ManiSkill3 setup: 512-point clouds, state 16 (qpos 9 + TCP pose 7), action 4
 (pd_ee_delta_pos + gripper), H = 4. The `full` policy's training step includes the pose-trajectory model's
-loss and its chunk latency the pose model's 50-step DDIM (both models live in the policy). LeRobot's diffusion
-policy needs an image or an environment state; it gets a 64-dim environment state (the width of our point
-feature), so the comparison isolates what the affordtraj encoders (DP3 point encoder, MLPs, trajectory
-Transformer) add to the shared U-Net. Timings interleave the two policies in one run (this machine is noisy)
-and report medians.
+loss and its chunk latency the pose model's 50-step DDIM (both models live in the policy); `dp3`'s train
+step is timed beside it. LeRobot's diffusion policy needs an image or an environment state; it gets a
+64-dim environment state (the width of our point feature), so the comparison isolates what the affordtraj
+encoders (DP3 point encoder, MLPs, trajectory Transformer) add to the shared U-Net. Timings interleave the
+policies in one run (this machine is noisy) and report medians.
 """
 
 import argparse
@@ -188,10 +188,12 @@ def main():
         f"{args.repeats}) =="
     )
     ours = affordtraj_policy("small", "full", dev)
+    ours_dp3 = affordtraj_policy("small", "dp3", dev)
     theirs = diffusion_policy((64, 128, 256), 64, dev)
     train = interleaved(
         {
             "affordtraj": time_train_step(ours, "affordtraj", args.batch_size, dev),
+            "affordtraj dp3": time_train_step(ours_dp3, "affordtraj", args.batch_size, dev),
             "diffusion": time_train_step(theirs, "diffusion", args.batch_size, dev),
         },
         args.repeats,
@@ -228,6 +230,10 @@ def main():
         )
     name = "affordtraj, pose U-Net x 50 DDIM"
     print(f"{name}: select_action per 8-action chunk {chunk[name] * 1e3:7.1f} ms")
+    print(
+        f"affordtraj dp3: train step {train['affordtraj dp3'] * 1e3:8.1f} ms "
+        f"({train['affordtraj dp3'] / train['diffusion']:.2f}x diffusion)"
+    )
     print(
         f"ratio affordtraj/diffusion: train step {train['affordtraj'] / train['diffusion']:.2f}x, "
         f"chunk {chunk['affordtraj'] / chunk['diffusion']:.2f}x (pose U-Net x 50: "
