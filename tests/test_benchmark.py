@@ -623,3 +623,25 @@ def test_the_gripper_frame_is_a_key_field_with_its_own_cells_and_flags(tmp_path,
         run_benchmark(
             ["PushCube-v1"], ["dp3"], [0], replace(world, pointcloud_frame="camera"), tmp_path, results
         )
+
+
+def test_the_committed_records_render_the_committed_report(tmp_path):
+    """A new policy or benchmark field must not turn the committed cells into other experiments: `--report`
+    and `--compare=steps` on the committed records give the committed files, byte for byte."""
+    from pathlib import Path
+
+    from .helpers import run_cli
+
+    results = Path(__file__).resolve().parents[1] / "benchmarks" / "results"
+    run_cli(
+        "affordtraj-benchmark",
+        ["--report", f"--results={results / 'cpu_protocol.jsonl'}", f"--report_dir={tmp_path}"],
+        tmp_path,
+    )
+    assert (tmp_path / "benchmark.md").read_text() == (results / "benchmark.md").read_text()
+    run_cli(
+        "affordtraj-benchmark",
+        ["--compare=steps", f"--results={results / 'validation.jsonl'}", f"--report_dir={tmp_path}"],
+        tmp_path,
+    )
+    assert (tmp_path / "compare_steps.md").read_text() == (results / "compare_steps.md").read_text()

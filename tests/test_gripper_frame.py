@@ -90,7 +90,41 @@ def test_bad_gripper_settings_are_refused_naming_the_flag(synthetic_dataset):
         AffordTrajConfig(pointcloud_frame="gripper")
     with pytest.raises(ValueError, match="pointcloud_frame"):
         AffordTrajConfig(pointcloud_frame="camera")
-    with pytest.raises(ValueError, match=r"gripper_state_index=2: 'observation.state' has only 4 entries"):
+    with pytest.raises(ValueError, match=r"gripper_state_index=2 .*'observation.state' has only 4 entries"):
         make_tiny_policy(
             synthetic_dataset, conditioning="dp3", pointcloud_frame="gripper", gripper_state_index=2
         )
+
+
+def test_state_points_reach_the_state_mlp_relative_to_the_gripper(synthetic_dataset):
+    """`gripper_state_points`: those state entries are replaced by their offsets from the gripper."""
+    from lerobot_affordtraj.constants import OBS_STATE_POINTS
+
+    policy, pre, _ = make_tiny_policy(
+        synthetic_dataset, conditioning="dp3", **GRIPPER, gripper_state_points=(0,)
+    )
+    batch = pre(training_batch(synthetic_dataset, policy))
+    assert batch[OBS_STATE_POINTS].shape == (4, 2, 1, 3)
+    origin = policy.model.point_origin(batch)
+    state_in = policy.model.state_input(batch, origin)
+    # the point is the gripper itself here: zero offset at the current step; the rest of the state stays
+    torch.testing.assert_close(state_in[:, -1, :3], torch.zeros(4, 3))
+    torch.testing.assert_close(state_in[..., 3:], batch[OBS_STATE][..., 3:])
+    expected = batch[OBS_STATE_POINTS][:, 0, 0] - origin
+    torch.testing.assert_close(state_in[:, 0, :3], expected)
+    loss, _ = policy.forward(batch)
+    assert torch.isfinite(loss)
+    with pytest.raises(ValueError, match="gripper_state_points applies to --policy.pointcloud_frame=gripper"):
+        AffordTrajConfig(gripper_state_points=(16,))
+
+
+def test_the_benchmark_gives_pickcube_its_goal_as_a_state_point():
+    from lerobot_affordtraj.benchmark import BenchmarkSettings, gripper_flags
+
+    gripper = BenchmarkSettings(pointcloud_frame="gripper")
+    assert gripper_flags("PickCube-v1", gripper) == [
+        "--policy.gripper_state_index=9",
+        "--policy.gripper_state_points=[16]",
+    ]
+    assert gripper_flags("StackCube-v1", gripper) == ["--policy.gripper_state_index=9"]
+    assert gripper_flags("PickCube-v1", BenchmarkSettings()) == []

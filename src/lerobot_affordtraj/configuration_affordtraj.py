@@ -17,6 +17,7 @@ from .constants import (
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
+    OBS_STATE_POINTS,
     OBS_TARGET_POSE,
     POINT_DIM,
     POLICY_TYPE,
@@ -109,6 +110,7 @@ LEGACY_FIELD_VALUES: dict[str, object] = {
     "pose_rotation_reference": "velocity",
     "pointcloud_frame": "world",
     "gripper_state_index": None,
+    "gripper_state_points": (),
 }
 #: The paper's name of each conditioning (tables, model cards).
 METHOD_NAMES = {
@@ -183,6 +185,10 @@ class AffordTrajConfig(PreTrainedConfig):
         gripper_state_index: Index of the gripper's (TCP's) x in `observation.state`, followed by y and z
             (metres, point-cloud frame); ManiSkill's state: 9 (after the 9 joint positions). Needed by
             `pointcloud_frame="gripper"`.
+        gripper_state_points: Indices of the x of further points in `observation.state` (each followed by y
+            and z; metres, point-cloud frame), e.g. PickCube's goal at 16. With `pointcloud_frame="gripper"`
+            the state MLP gets them relative to the gripper (in the cloud's normalized units) instead of as
+            absolute entries: the offset the demonstrator acts on, not a position that names the demo.
         pointcloud_use_rgb: Feed [x y z r g b] to the point encoder instead of xyz only (DP3 default:
             xyz only).
         pointcloud_encoder_dims: Widths of the per-point MLP (each Linear + LayerNorm + ReLU).
@@ -328,6 +334,7 @@ class AffordTrajConfig(PreTrainedConfig):
     affordance_horizon: int = 4
     pointcloud_frame: str = "world"
     gripper_state_index: int | None = None
+    gripper_state_points: tuple[int, ...] = ()
     pointcloud_use_rgb: bool = False
     pointcloud_encoder_dims: tuple[int, ...] = (64, 128, 256)
     pointcloud_feature_dim: int = 64
@@ -453,6 +460,16 @@ class AffordTrajConfig(PreTrainedConfig):
                 "--policy.pointcloud_frame=gripper needs --policy.gripper_state_index: the index of the "
                 "gripper's x in observation.state (ManiSkill: 9), got "
                 f"{self.gripper_state_index}."
+            )
+        self.gripper_state_points = tuple(int(i) for i in self.gripper_state_points)
+        if self.gripper_state_points and self.pointcloud_frame != "gripper":
+            raise ValueError(
+                "--policy.gripper_state_points applies to --policy.pointcloud_frame=gripper only; got "
+                f"pointcloud_frame={self.pointcloud_frame!r}."
+            )
+        if any(i < 0 for i in self.gripper_state_points):
+            raise ValueError(
+                f"--policy.gripper_state_points must be >= 0, got {list(self.gripper_state_points)}."
             )
         self.anchor  # noqa: B018  (`AnchorSettings` validates the anchor_* fields)
         if self.trajectory_training_source not in TRAJECTORY_SOURCES:
@@ -590,6 +607,8 @@ class AffordTrajConfig(PreTrainedConfig):
                 required[OBS_OBJECT_POSE_TRAJECTORY] = (self.affordance_horizon, POSE_DIM)
         if self.pointcloud_frame == "gripper":  # made by the preprocessor from the state
             required[OBS_GRIPPER_POINT] = (3,)
+            if self.gripper_state_points:
+                required[OBS_STATE_POINTS] = (len(self.gripper_state_points), 3)
         return required
 
     def get_optimizer_preset(self) -> AdamConfig:
@@ -620,11 +639,12 @@ class AffordTrajConfig(PreTrainedConfig):
         if (
             self.pointcloud_frame == "gripper"
             and state is not None
-            and state.shape[0] < self.gripper_state_index + 3
+            and state.shape[0] < max((self.gripper_state_index, *self.gripper_state_points)) + 3
         ):
             raise ValueError(
-                f"--policy.gripper_state_index={self.gripper_state_index}: '{OBS_STATE}' has only "
-                f"{state.shape[0]} entries; give the index of the gripper's x (x y z must follow)."
+                f"--policy.gripper_state_index={self.gripper_state_index} / --policy.gripper_state_points="
+                f"{list(self.gripper_state_points)}: '{OBS_STATE}' has only {state.shape[0]} entries; give "
+                "the index of each point's x (x y z must follow)."
             )
         for key, expected in self.required_inputs(training=True).items():
             if key in DERIVED_KEYS:

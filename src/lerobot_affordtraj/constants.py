@@ -31,6 +31,9 @@ OBS_OBJECT_POSE_TRAJECTORY = "observation.object_pose_trajectory"
 #: (`affordtraj_gripper_point`, `--policy.gripper_state_index`) for `--policy.pointcloud_frame=gripper`;
 #: never a dataset feature.
 OBS_GRIPPER_POINT = "observation.gripper_point"
+#: (K, 3) points the state holds (e.g. PickCube's goal), point-cloud frame, read from the state by the same
+#: step (`--policy.gripper_state_points`): the model gives them to the state MLP relative to the gripper.
+OBS_STATE_POINTS = "observation.state_points"
 #: (7,) current pose of the manipulated (source) object, point-cloud frame.
 OBS_OBJECT_POSE = "observation.object_pose"
 #: (7,) pose of the manipulated object at the episode's first frame, point-cloud frame: where AffordDP's
@@ -63,9 +66,15 @@ POSE_NAMES = ["x", "y", "z", "qw", "qx", "qy", "qz"]
 POINT_DIM = 6
 
 #: Keys whose last dimension is an xyz point in the point-cloud frame.
-POINT_KEYS = (OBS_CONTACT_POINT, OBS_OBJECT_CENTER, OBS_AFFORDANCE_TRAJECTORY, OBS_GRIPPER_POINT)
+POINT_KEYS = (
+    OBS_CONTACT_POINT,
+    OBS_OBJECT_CENTER,
+    OBS_AFFORDANCE_TRAJECTORY,
+    OBS_GRIPPER_POINT,
+    OBS_STATE_POINTS,
+)
 #: Inputs the preprocessor derives from other inputs (never read from a dataset).
-DERIVED_KEYS = (OBS_GRIPPER_POINT,)
+DERIVED_KEYS = (OBS_GRIPPER_POINT, OBS_STATE_POINTS)
 #: Keys whose last dimension is a 7-D pose (xyz + wxyz quaternion).
 POSE_KEYS = (OBS_OBJECT_POSE_TRAJECTORY, OBS_OBJECT_POSE, OBS_TARGET_POSE, OBS_INITIAL_OBJECT_POSE)
 

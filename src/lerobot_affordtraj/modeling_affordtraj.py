@@ -23,6 +23,7 @@ from .constants import (
     OBS_OBJECT_POSE_TRAJECTORY,
     OBS_POINTCLOUD,
     OBS_STATE,
+    OBS_STATE_POINTS,
     OBS_TARGET_POSE,
     POSE_DIM,
 )
@@ -346,7 +347,7 @@ class AffordTrajModel(nn.Module):
             points = torch.cat([points[..., :3] - origin[:, None, None], points[..., 3:]], dim=-1)
         features = [
             self.pointcloud_encoder(points.flatten(0, 1)),
-            self.state_encoder(batch[OBS_STATE].flatten(0, 1)),
+            self.state_encoder(self.state_input(batch, origin).flatten(0, 1)),
         ]
         if self.static_affordance_encoder is not None:
             static = self.static_point(batch)
@@ -361,6 +362,20 @@ class AffordTrajModel(nn.Module):
                 trajectory = trajectory - origin[:, None]  # points (tau, replay); SPOT's poses stay
             cond = torch.cat([cond, self.trajectory_encoder(trajectory)], dim=-1)
         return cond
+
+    def state_input(self, batch: dict[str, Tensor], origin: Tensor | None) -> Tensor:
+        """(B, T, S) what the state MLP reads: the normalized state, where `gripper_state_points` names points
+        in it their offsets from the gripper (normalized cloud units) instead."""
+        state = batch[OBS_STATE]
+        indices = self.config.gripper_state_points
+        if origin is None or not indices:
+            return state
+        offsets = batch[OBS_STATE_POINTS] - origin[:, None, None]  # (B, T, K, 3)
+        parts, last = [], 0
+        for k, i in enumerate(indices):
+            parts += [state[..., last:i], offsets[..., k, :]]
+            last = i + 3
+        return torch.cat([*parts, state[..., last:]], dim=-1)
 
     def point_origin(self, batch: dict[str, Tensor]) -> Tensor | None:
         """(B, 3) the gripper's current position (normalized) with `pointcloud_frame="gripper"`, else None.

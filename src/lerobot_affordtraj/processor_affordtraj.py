@@ -22,7 +22,7 @@ from lerobot.processor import (
 from lerobot.processor.factory import make_default_policy_processor_steps, make_policy_processor_pipelines
 
 from .configuration_affordtraj import AffordTrajConfig
-from .constants import OBS_CONTACT_POINT, OBS_GRIPPER_POINT, OBS_STATE
+from .constants import OBS_CONTACT_POINT, OBS_GRIPPER_POINT, OBS_STATE, OBS_STATE_POINTS
 from .processors.anchor_step import AffordTrajAnchorStep
 from .processors.geometry_normalizer import AffordTrajGeometryNormalizerStep
 from .processors.gripper_point import AffordTrajGripperPointStep
@@ -72,8 +72,15 @@ def make_affordtraj_pre_post_processors(
     features = dict(config.input_features or {})
     gripper = []
     if config.pointcloud_frame == "gripper":  # the gripper's position, from the raw state, as a point
-        gripper = [AffordTrajGripperPointStep(state_index=config.gripper_state_index)]
+        gripper = [
+            AffordTrajGripperPointStep(
+                state_index=config.gripper_state_index, point_indices=config.gripper_state_points
+            )
+        ]
         features[OBS_GRIPPER_POINT] = PolicyFeature(type=FeatureType.STATE, shape=(3,))
+        if config.gripper_state_points:
+            shape = (len(config.gripper_state_points), 3)
+            features[OBS_STATE_POINTS] = PolicyFeature(type=FeatureType.STATE, shape=shape)
     geometry = AffordTrajGeometryNormalizerStep.from_stats(features, dataset_stats)
     perception = []
     if config.rgbd_perception_path:
