@@ -116,6 +116,8 @@ def test_state_points_reach_the_state_mlp_relative_to_the_gripper(synthetic_data
     assert torch.isfinite(loss)
     with pytest.raises(ValueError, match="gripper_state_points applies to --policy.pointcloud_frame=gripper"):
         AffordTrajConfig(gripper_state_points=(16,))
+    with pytest.raises(ValueError, match=r"gripper_state_points \[16, 17\] overlap"):
+        AffordTrajConfig(**GRIPPER, gripper_state_points=(17, 16))
 
 
 def test_the_benchmark_gives_pickcube_its_goal_as_a_state_point():

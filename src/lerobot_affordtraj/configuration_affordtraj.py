@@ -461,7 +461,12 @@ class AffordTrajConfig(PreTrainedConfig):
                 "gripper's x in observation.state (ManiSkill: 9), got "
                 f"{self.gripper_state_index}."
             )
-        self.gripper_state_points = tuple(int(i) for i in self.gripper_state_points)
+        self.gripper_state_points = tuple(sorted(int(i) for i in self.gripper_state_points))
+        if any(b - a < 3 for a, b in zip(self.gripper_state_points, self.gripper_state_points[1:])):
+            raise ValueError(
+                f"--policy.gripper_state_points {list(self.gripper_state_points)} overlap: each names the x "
+                "of its own x y z."
+            )
         if self.gripper_state_points and self.pointcloud_frame != "gripper":
             raise ValueError(
                 "--policy.gripper_state_points applies to --policy.pointcloud_frame=gripper only; got "
