@@ -118,15 +118,3 @@ def test_state_points_reach_the_state_mlp_relative_to_the_gripper(synthetic_data
         AffordTrajConfig(gripper_state_points=(16,))
     with pytest.raises(ValueError, match=r"gripper_state_points \[16, 17\] overlap"):
         AffordTrajConfig(**GRIPPER, gripper_state_points=(17, 16))
-
-
-def test_the_benchmark_gives_pickcube_its_goal_as_a_state_point():
-    from lerobot_affordtraj.benchmark import BenchmarkSettings, gripper_flags
-
-    gripper = BenchmarkSettings(pointcloud_frame="gripper")
-    assert gripper_flags("PickCube-v1", gripper) == [
-        "--policy.gripper_state_index=9",
-        "--policy.gripper_state_points=[16]",
-    ]
-    assert gripper_flags("StackCube-v1", gripper) == ["--policy.gripper_state_index=9"]
-    assert gripper_flags("PickCube-v1", BenchmarkSettings()) == []

@@ -156,10 +156,8 @@ class BenchmarkSettings:
             from the record's policy config where it has one). A rate other than the policy's default puts
             the cell in `cells/<task>/<method>-poselr<value>`.
         pointcloud_frame: `--policy.pointcloud_frame`: "world" (DP3's) or "gripper" (the action model's point
-            inputs relative to the TCP, read from the state's `tcp_x`, and the points the task's state holds,
-            PickCube's goal, given to the state MLP relative to it: `--policy.gripper_state_points`). Part of
-            the cell key (records written before the option: "world"); "gripper" puts the cell in
-            `cells/<task>/<method>-gripper`.
+            inputs relative to the TCP, read from the state's `tcp_x`). Part of the cell key (records written
+            before the option: "world"); "gripper" puts the cell in `cells/<task>/<method>-gripper`.
     """
 
     num_demos: int | None = None
@@ -555,29 +553,13 @@ def train_command(
     ]
 
 
-def state_points(task: str) -> list[int]:
-    """Indices of the x of the points among a task's extra state entries (`<name>_x`, `_y`, `_z` in a row:
-    PickCube's goal)."""
-    names = TASKS[task].state_names
-    return [
-        i
-        for i, name in enumerate(names[:-2])
-        if name.endswith("_x")
-        and name not in TCP_POSE_NAMES
-        and names[i + 1 : i + 3] == (f"{name[:-2]}_y", f"{name[:-2]}_z")
-    ]
-
-
 def gripper_flags(task: str, settings: BenchmarkSettings) -> list[str]:
-    """For the gripper frame, `--policy.gripper_state_index` (the state's `tcp_x`) and the task's state points
-    (`--policy.gripper_state_points`: the goal of PickCube), else nothing."""
+    """`--policy.gripper_state_index` (the state's `tcp_x`) for the gripper frame, else nothing. The state's
+    other points (PickCube's goal) stay absolute: as offsets (`--policy.gripper_state_points`) they changed
+    nothing in the PickCube screening (docs/benchmark.md)."""
     if settings.pointcloud_frame != "gripper":
         return []
-    flags = [f"--policy.gripper_state_index={TASKS[task].state_names.index(TCP_POSE_NAMES[0])}"]
-    points = state_points(task)
-    if points:
-        flags.append(f"--policy.gripper_state_points=[{','.join(map(str, points))}]")
-    return flags
+    return [f"--policy.gripper_state_index={TASKS[task].state_names.index(TCP_POSE_NAMES[0])}"]
 
 
 def eval_command(
