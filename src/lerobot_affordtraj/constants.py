@@ -47,7 +47,6 @@ OBS_TARGET_POSE = "observation.target_pose"
 #: (14,) privileged simulator state for reference learners (LeRobot's key): the source object's pose then the
 #: target frame's (`OBS_OBJECT_POSE`, `OBS_TARGET_POSE`). No affordtraj method reads it.
 OBS_ENV_STATE = OBS_ENV_STATE  # noqa: PLW0127
-ENV_STATE_DIM = 2 * 7
 
 #: (1,) control steps since the episode started (0 at reset). Envs that hand it over let the
 #: preprocessor see episode starts (`lerobot-eval` never resets processors).

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from ...constants import ENV_STATE_DIM
 from ...geometry.pointcloud import EmptyCloudError, prepare_point_cloud
 from .tasks import (
+    ENV_STATE_DIM,
     FRAME_ENV_STATE,
     FRAME_EPISODE_STEP,
     FRAME_OBJECT_CENTER,

@@ -13,6 +13,7 @@ from .spec import (  # noqa: F401  (the spec module's names are this package's i
     ACTION_DIMS,
     ACTION_NAMES,
     CONTACT_EVENTS,
+    ENV_STATE_DIM,
     FRAME_ENV_STATE,
     FRAME_EPISODE_STEP,
     FRAME_OBJECT_CENTER,

@@ -8,8 +8,6 @@ them. Why each task is set up the way it is (robots, cameras, control modes, ste
 
 from dataclasses import dataclass, field
 
-from ....constants import ENV_STATE_DIM
-
 #: Gripper links kept in the point cloud (those the robot has; `panda_wristcam` has no finger pads).
 GRIPPER_LINK_NAMES = (
     "panda_hand",
@@ -167,6 +165,7 @@ FRAME_EPISODE_STEP = "episode_step"
 FRAME_PIXELS = "pixels"  # {camera: (H, W, 3) uint8}, mapped to `observation.images.<camera>`
 #: (14,) object pose then target pose: privileged state, only with `privileged_state` (reference learners).
 FRAME_ENV_STATE = "environment_state"  # LeRobot maps it to `observation.environment_state`
+ENV_STATE_DIM = 2 * 7
 
 
 def frame_shapes(
